@@ -1,0 +1,125 @@
+"""Encoding and checking of the stack's messages (docs/INTERFACES.md).
+
+Float64MultiArray convention: ``layout.data_offset = 2``, ``data[0:2]`` = the sample
+stamp (sec, nanosec), then the payload, row-major, with labelled dimensions.
+Decoders never raise on bad input from the network: they return ``None`` and a reason,
+so a node can log it (throttled), count it and drop the message.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
+
+STAMP_WORDS = 2
+
+
+def stamp_to_ns(stamp: Time) -> int:
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def ns_to_stamp(ns: int) -> Time:
+    return Time(sec=int(ns // 1_000_000_000), nanosec=int(ns % 1_000_000_000))
+
+
+class ArrayCodec:
+    """A fixed Float64MultiArray layout: ``quantities`` x ``axes`` after the stamp.
+
+    ``quantities``: list of (name, unit) pairs; ``axes``: axis names.  With one
+    quantity the layout has a single dimension labelled ``"name[unit]: a1, a2"``.
+    """
+
+    def __init__(self, quantities: list[tuple[str, str]], axes: list[str]):
+        self.quantities = list(quantities)
+        self.axes = list(axes)
+        self.n = len(axes)
+        self.size = len(quantities) * self.n
+        axis_label = ", ".join(axes)
+        if len(quantities) == 1:
+            name, unit = quantities[0]
+            dims = [MultiArrayDimension(label=f"{name}[{unit}]: {axis_label}", size=self.n, stride=self.n)]
+        else:
+            qlabel = ", ".join(f"{q}[{u}]" for q, u in quantities)
+            dims = [MultiArrayDimension(label=f"quantity: {qlabel}", size=len(quantities), stride=self.size),
+                    MultiArrayDimension(label=f"axis: {axis_label}", size=self.n, stride=self.n)]
+        self.layout = MultiArrayLayout(dim=dims, data_offset=STAMP_WORDS)
+        self._buf = np.zeros(STAMP_WORDS + self.size)
+
+    def encode(self, stamp_ns: int, payload: np.ndarray) -> Float64MultiArray:
+        msg = Float64MultiArray()
+        msg.layout = self.layout
+        buf = self._buf
+        buf[0] = stamp_ns // 1_000_000_000
+        buf[1] = stamp_ns % 1_000_000_000
+        buf[STAMP_WORDS:] = payload
+        msg.data = buf.tolist()
+        return msg
+
+    def decode(self, msg: Float64MultiArray) -> tuple[int | None, np.ndarray | None, str]:
+        """(stamp_ns, payload (size,), "") or (None, None, reason)."""
+        data = msg.data
+        if len(data) != STAMP_WORDS + self.size:
+            return None, None, f"wrong length {len(data)}, expected {STAMP_WORDS + self.size}"
+        if msg.layout.data_offset != STAMP_WORDS:
+            return None, None, f"layout.data_offset {msg.layout.data_offset}, expected {STAMP_WORDS}"
+        arr = np.asarray(data, dtype=float)
+        sec, nsec = arr[0], arr[1]
+        if not (math.isfinite(sec) and math.isfinite(nsec)) or sec < 0 or not (0 <= nsec < 1e9) \
+                or sec != int(sec) or nsec != int(nsec):
+            return None, None, f"invalid stamp words ({sec!r}, {nsec!r})"
+        payload = arr[STAMP_WORDS:]
+        if not np.all(np.isfinite(payload)):
+            return None, None, "payload contains NaN or Inf"
+        return int(sec) * 1_000_000_000 + int(nsec), payload, ""
+
+
+def effort_codec(joint_names, effort_units) -> ArrayCodec:
+    unit = effort_units[0] if len(set(effort_units)) == 1 else "/".join(effort_units)
+    return ArrayCodec([("effort", unit)], list(joint_names))
+
+
+def desired_codec(pose_names, pose_units) -> ArrayCodec:
+    u = _common_unit(pose_units)
+    return ArrayCodec([("chi_d", u), ("chi_dot_d", f"{u}/s"), ("chi_ddot_d", f"{u}/s^2")], list(pose_names))
+
+
+def pose_codec(pose_names, pose_units) -> ArrayCodec:
+    u = _common_unit(pose_units)
+    return ArrayCodec([("chi", u), ("chi_dot", f"{u}/s")], list(pose_names))
+
+
+def _common_unit(units) -> str:
+    return units[0] if len(set(units)) == 1 else "m|rad"
+
+
+def joint_state(stamp_ns: int, names, position, velocity, effort) -> JointState:
+    msg = JointState()
+    msg.header.stamp = ns_to_stamp(stamp_ns)
+    msg.name = list(names)
+    msg.position = [float(v) for v in position]
+    msg.velocity = [float(v) for v in velocity]
+    msg.effort = [float(v) for v in effort]
+    return msg
+
+
+def check_joint_state(msg: JointState, names) -> tuple[np.ndarray | None, np.ndarray | None, str]:
+    """(position, velocity, "") for a well-formed JointState of these joints, in that order."""
+    n = len(names)
+    if list(msg.name) != list(names):
+        if sorted(msg.name) != sorted(names):
+            return None, None, f"joint names {list(msg.name)} do not match {list(names)}"
+        order = [list(msg.name).index(j) for j in names]
+    else:
+        order = None
+    if len(msg.position) != n or len(msg.velocity) != n:
+        return None, None, f"position/velocity lengths {len(msg.position)}/{len(msg.velocity)}, expected {n}"
+    pos = np.asarray(msg.position, dtype=float)
+    vel = np.asarray(msg.velocity, dtype=float)
+    if order is not None:
+        pos, vel = pos[order], vel[order]
+    if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(vel))):
+        return None, None, "position or velocity contains NaN or Inf"
+    return pos, vel, ""

@@ -1,0 +1,88 @@
+"""What every node of the stack shares: executor choice, QoS, clean shutdown.
+
+``run(node_class, args)`` is the body of each node's ``main()``: it initialises rclpy,
+builds the node inside ``try`` (a configuration error ends the process with exit
+code 2 and a message naming the parameter), spins it with the EventsExecutor (see
+ENVIRONMENT.md for the measurements) or a SingleThreadedExecutor where rclpy lacks
+it, and turns SIGINT/SIGTERM into a clean stop: the node's ``on_shutdown()`` runs
+(the bridge sends zero output there), the node is destroyed, rclpy shut down, and
+the process exits 0.
+"""
+from __future__ import annotations
+
+import signal
+import sys
+
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+try:  # present in Jazzy's rclpy
+    from rclpy.experimental import EventsExecutor
+except ImportError:  # pragma: no cover
+    EventsExecutor = None
+
+
+class NodeConfigError(ValueError):
+    """A parameter has an invalid value; the message names the parameter."""
+
+
+def stream_qos(reliable: bool) -> QoSProfile:
+    """QoS of the 1 kHz streams: keep-last depth 1, reliable or best effort (INTERFACES.md)."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                      reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT)
+
+
+def make_executor():
+    if EventsExecutor is not None:
+        return EventsExecutor()
+    return SingleThreadedExecutor()  # pragma: no cover
+
+
+def run(node_factory, args=None) -> int:
+    """Build, spin and cleanly stop one node; returns the process exit code."""
+    rclpy.init(args=args)
+    node = None
+    stop = rclpy.task.Future()
+    exit_code = 0
+
+    def _on_signal(signum, frame):
+        if not stop.done():
+            stop.set_result(signum)
+
+    previous = {s: signal.signal(s, _on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        node = node_factory()
+        executor = make_executor()
+        executor.add_node(node)
+        # a node may end the run itself (e.g. a fixed duration) by completing this future
+        node.stop_future = stop
+        executor.spin_until_future_complete(stop)
+    except NodeConfigError as exc:
+        print(f"[{getattr(node_factory, '__name__', 'node')}] configuration error: {exc}", file=sys.stderr)
+        exit_code = 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            try:
+                on_shutdown = getattr(node, "on_shutdown", None)
+                if on_shutdown is not None:
+                    on_shutdown()
+            finally:
+                node.destroy_node()
+        for s, h in previous.items():
+            signal.signal(s, h)
+        rclpy.try_shutdown()
+    if exit_code == 0 and isinstance(stop.result() if stop.done() else None, str):
+        # a node that completed the future with a message ended in error
+        print(stop.result(), file=sys.stderr)
+        exit_code = 1
+    return exit_code
+
+
+def stop_from_thread(node, result=True):
+    """Complete a node's stop future from any thread (e.g. after a fixed duration)."""
+    fut = getattr(node, "stop_future", None)
+    if fut is not None and not fut.done():
+        fut.set_result(result)

@@ -1,0 +1,168 @@
+"""Robot descriptions: one YAML file per robot is the single source of its parameters.
+
+``load_description("fivebar")`` reads ``robot_models/robots/fivebar.yaml``; a path to
+another YAML file of the same schema works too, and ``overrides`` (a nested dict)
+replaces individual keys, e.g. ``{"controllers": {"pd": {"kp": [600, 600]}}}``.
+Every key is validated; an error names the key.
+"""
+from __future__ import annotations
+
+import copy
+import math
+import os
+from dataclasses import dataclass, field
+from importlib import resources
+
+import numpy as np
+import yaml
+
+from .base import ConfigError, RobotModel
+from .signal_chain import ActuatorSpec, DaqSpec, SignalChain
+
+_TOP_KEYS = {"robot", "model", "kinematics", "actuators", "daq", "signal_processing",
+             "simulation", "trajectory", "controllers", "geometry", "inertia"}
+
+
+def _model_factories():
+    # imported lazily so that a robot's module is only loaded when asked for
+    from . import fivebar
+    factories = {"fivebar": fivebar.FiveBar.from_config}
+    try:
+        from . import hexapod
+        factories["hexapod"] = hexapod.Hexapod.from_config
+    except ImportError:  # pragma: no cover - while the module does not exist
+        pass
+    try:
+        from . import serial_arms
+        factories["serial2r"] = serial_arms.Serial2R.from_config
+        factories["teachbot"] = serial_arms.Teachbot.from_config
+    except ImportError:  # pragma: no cover
+        pass
+    return factories
+
+
+def available_robots() -> list[str]:
+    names = []
+    for entry in resources.files("robot_models.robots").iterdir():
+        if entry.name.endswith(".yaml"):
+            names.append(entry.name[:-5])
+    return sorted(names)
+
+
+def deep_update(base: dict, overrides: dict | None) -> dict:
+    out = copy.deepcopy(base)
+    for k, v in (overrides or {}).items():
+        if isinstance(v, dict) and isinstance(out.get(k), dict):
+            out[k] = deep_update(out[k], v)
+        else:
+            out[k] = copy.deepcopy(v)
+    return out
+
+
+def read_yaml(name_or_path: str) -> dict:
+    if os.sep in name_or_path or name_or_path.endswith((".yaml", ".yml")):
+        path = name_or_path
+        if not os.path.isfile(path):
+            raise ConfigError(f"robot description file not found: {path}")
+        with open(path, encoding="utf-8") as fh:
+            data = yaml.safe_load(fh)
+    else:
+        try:
+            text = resources.files("robot_models.robots").joinpath(f"{name_or_path}.yaml").read_text()
+        except FileNotFoundError:
+            raise ConfigError(f"robot: unknown robot {name_or_path!r}; available: {available_robots()}") from None
+        data = yaml.safe_load(text)
+    if not isinstance(data, dict):
+        raise ConfigError(f"robot description {name_or_path!r}: top level must be a mapping")
+    return data
+
+
+@dataclass
+class RobotDescription:
+    """A robot's model, signal chain and default settings, all validated."""
+
+    name: str
+    model: RobotModel
+    chain: SignalChain | None
+    gains: dict
+    simulation: dict
+    trajectory: dict
+    velocity_filter_hz: float
+    joint_limits: tuple[np.ndarray, np.ndarray] | None
+    raw: dict = field(repr=False, default_factory=dict)
+
+    def gains_for(self, controller: str) -> dict:
+        if controller not in self.gains:
+            raise ConfigError(f"controllers.{controller}: no gains for this robot "
+                              f"(have {sorted(self.gains)})")
+        return copy.deepcopy(self.gains[controller])
+
+    @property
+    def initial_q(self) -> np.ndarray:
+        return np.asarray(self.simulation.get("initial_q", self.model.home()), dtype=float)
+
+
+def _vec(value, n, where):
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{where}: expected {n} numbers, got {value!r}") from None
+    if arr.shape != (n,) or not np.all(np.isfinite(arr)):
+        raise ConfigError(f"{where}: expected {n} finite numbers, got {value!r}")
+    return arr
+
+
+def load_description(name_or_path: str = "fivebar", overrides: dict | None = None) -> RobotDescription:
+    data = deep_update(read_yaml(name_or_path), overrides)
+    unknown = set(data) - _TOP_KEYS
+    if unknown:
+        raise ConfigError(f"robot description: unknown top-level keys {sorted(unknown)}")
+    name = data.get("robot")
+    factories = _model_factories()
+    if name not in factories:
+        raise ConfigError(f"robot: {name!r} has no model implementation (have {sorted(factories)})")
+    model = factories[name](data)
+    n = model.n
+
+    chain = None
+    if "actuators" in data:
+        acts = data["actuators"]
+        if not isinstance(acts, list) or len(acts) != n:
+            raise ConfigError(f"actuators: expected a list of {n} axes, got {acts!r}")
+        specs = [ActuatorSpec.from_dict(dict(a), f"actuators[{i}]") for i, a in enumerate(acts)]
+        for i, (s, jn) in enumerate(zip(specs, model.joint_names)):
+            if s.joint != jn:
+                raise ConfigError(f"actuators[{i}].joint: expected {jn!r} (joint order), got {s.joint!r}")
+        chain = SignalChain(specs, DaqSpec.from_dict(data.get("daq")))
+
+    sp = dict(data.get("signal_processing", {}))
+    vf = float(sp.get("velocity_filter_hz", 0.0))
+    if not math.isfinite(vf) or vf < 0:
+        raise ConfigError("signal_processing.velocity_filter_hz: must be >= 0")
+
+    sim = dict(data.get("simulation", {}))
+    substeps = sim.get("substeps", 2)
+    if not isinstance(substeps, int) or substeps < 1:
+        raise ConfigError(f"simulation.substeps: must be an integer >= 1, got {substeps!r}")
+    smooth = float(sim.get("coulomb_smoothing", 0.0))
+    if not math.isfinite(smooth) or smooth < 0:
+        raise ConfigError("simulation.coulomb_smoothing: must be >= 0")
+    if "initial_q" in sim:
+        sim["initial_q"] = _vec(sim["initial_q"], n, "simulation.initial_q")
+
+    limits = None
+    jl = (data.get("kinematics") or {}).get("joint_limits")
+    if jl is not None:
+        lo = _vec(jl.get("lower"), n, "kinematics.joint_limits.lower")
+        hi = _vec(jl.get("upper"), n, "kinematics.joint_limits.upper")
+        if np.any(lo >= hi):
+            raise ConfigError("kinematics.joint_limits: lower must be < upper for every joint")
+        limits = (lo, hi)
+        model.joint_limits = limits
+
+    gains = data.get("controllers") or {}
+    if not isinstance(gains, dict):
+        raise ConfigError("controllers: must be a mapping controller -> gains")
+    return RobotDescription(name=name, model=model, chain=chain, gains=gains, simulation=sim,
+                            trajectory=dict(data.get("trajectory") or {}),
+                            velocity_filter_hz=vf, joint_limits=limits, raw=data)

@@ -1,0 +1,93 @@
+# Five-bar parallel robot of the thesis, chapter 4 (shared/seeds/001_..., Tables 4.1-4.3).
+# Every value that the thesis does not give is marked ASSUMPTION: replace it with the
+# prototype's data sheet value before trusting a hardware run.
+robot: fivebar
+
+model:                      # thesis Table 4.1 (m, kg, kg*m^2) and Table 4.2 (friction)
+  l0: 0.127                 # HALF the base length A1A2 (A1A2 = 2 l = 0.254 m)
+  l1: 0.127
+  l2: 0.127
+  l3: 0.127
+  l4: 0.127
+  lc1: 0.047
+  lc2: 0.069
+  lc3: 0.045
+  lc4: 0.062
+  m1: 0.12600
+  m2: 0.08535
+  m3: 0.12100
+  m4: 0.06300
+  I1: 0.00170
+  I2: 0.00001
+  I3: 0.00140
+  I4: 0.00001
+  fv_pos: [0.010100, 0.004518]   # N*m*s/rad, motor 1, motor 2, positive velocity
+  fv_neg: [0.010330, 0.004730]   # negative velocity
+  fc_pos: [0.028130, 0.030300]   # N*m
+  fc_neg: [0.032860, 0.033100]
+
+kinematics:
+  working_mode: [-1, -1]    # eps of eqs. 4.9-4.10; home q = (0, 90 deg) has eps = (-1, -1)
+  assembly_mode: 1          # P left of B1->B2 (home)
+  home_q: [0.0, 1.5707963267948966]
+  singularity_margin: 0.2   # min |sin beta_i| and |sin(theta2 - theta1)| for trajectories
+  joint_limits:             # rad. ASSUMPTION: software limits around the thesis workspace
+    lower: [-1.2, 0.4]      # (the trajectory of 4.7 spans q1 in [-0.27, 0.49], q2 in [0.91, 1.57])
+    upper: [1.6, 3.0]
+
+actuators:                  # one entry per active joint, in joint order
+  - joint: q1
+    kind: revolute
+    encoder_counts_per_rev: 8192   # ASSUMPTION: 2048-line encoder on the motor, quadrature x4
+    encoder_sign: 1
+    transmission: 1.0        # motor rad per joint rad. ASSUMPTION: direct drive
+    torque_constant: 0.10    # N*m/A. ASSUMPTION
+    amplifier_gain: 1.5      # A/V, current mode. ASSUMPTION (BE15A8 at full scale: 15 A at 10 V)
+    peak_current: 15.0       # A, BE15A8 data sheet
+    continuous_current: 7.5  # A, BE15A8 data sheet
+    effort_limit: 1.0        # N*m, software limit applied by the bridge (saturated and counted)
+  - joint: q2
+    kind: revolute
+    encoder_counts_per_rev: 8192
+    encoder_sign: 1
+    transmission: 1.0
+    torque_constant: 0.10
+    amplifier_gain: 1.5
+    peak_current: 15.0
+    continuous_current: 7.5
+    effort_limit: 1.0
+
+daq:                        # Sensoray-626-like board (appendix A, DESIGN.md)
+  dac_bits: 14              # bipolar, codes -8192..8191
+  dac_volts: 10.0           # full scale +-10 V
+  encoder_bits: 24          # counters wrap modulo 2^24
+
+signal_processing:
+  velocity_filter_hz: 40.0  # ASSUMPTION: backward difference + 1st-order low-pass
+
+simulation:
+  substeps: 2               # RK4 sub-steps per 1 ms control period
+  coulomb_smoothing: 0.005  # rad/s: sign(v) -> tanh(v / 0.005) in the simulated plant only
+  initial_q: [0.0, 1.5707963267948966]
+
+trajectory:                 # thesis 4.7: smooth start into a circle, period 2 pi s, 19 s
+  kind: circle
+  start: [0.0, 0.127]
+  center: [0.04, 0.127]
+  radius: 0.04
+  omega: 1.0
+  kappa: 10.0
+  duration: 19.0
+
+controllers:                # pose-space gains; Table 4.3 unless marked
+  pd:                 {kp: [506, 506], kv: [13, 13]}
+  pid:                {kp: [525, 525], kv: [13, 13], ki: [13, 13], integral_limit: [0.02, 0.02]}
+  pd_precompensation: {kp: [536, 536], kv: [13, 13]}
+  pd_plus:            {kp: [536, 536], kv: [13, 13]}     # not in Table 4.3: ASSUMPTION, as PD+precomp.
+  pd_compensation:    {kp: [536, 536], kv: [13, 13]}     # not in Table 4.3: ASSUMPTION
+  computed_torque:    {kp: [2530, 2530], kv: [73, 73]}
+  adaptive:
+    lambda: [70, 70]
+    kd: [5, 5]
+    gamma: [5.0e-4, 5.0e-4, 5.0e-4, 5.0e-4, 5.0e-4, 5.0e-4, 2.0e-2, 2.0e-2, 5.0e-3, 5.0e-3]  # 1e-4 A
+    coulomb_smoothing: 0.0   # sign() as in the thesis
