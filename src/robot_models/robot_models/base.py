@@ -179,7 +179,10 @@ class RobotModel(ABC):
     #: (lower, upper) joint limits, arrays (n,), or None; set from the description
     joint_limits: tuple | None = None
     #: smallest singularity measure that counts as "away from singularities"
+    #: (trajectories are checked against it; diagnostics warn below it)
     singularity_margin: float = 0.1
+    #: below this measure controllers refuse to compute an effort (zero output)
+    singularity_stop: float = 0.02
 
     #: names of the singularity measures written into the state buffer
     margin_names: tuple[str, ...] = ()

@@ -148,6 +148,8 @@ class PoseController(ABC):
         self.effort_limit = None if effort_limit is None else _positive_vector(
             effort_limit, n, f"{where}.effort_limit")
         self._limit = np.zeros(n) if self.effort_limit is None else self.effort_limit.copy()
+        #: below this singularity measure the controller refuses to compute (model attribute)
+        self.margin_stop = float(model.singularity_stop)
         # packed arrays for the compiled law (laws.control_step)
         self.K = np.zeros((5, n, n))
         self.Gamma = np.zeros((1, 1))
@@ -205,7 +207,11 @@ class PoseController(ABC):
         out = np.empty(3 * n)
         code = laws.control_step(self.law_id, state.buf, off, n, dbuf, Y, ref.buf, err, self.K,
                                  self.Gamma, self.z, self.zlim, self.theta, self.th_min, self.th_max,
-                                 self._rm, self._limit, float(dt), out)
+                                 self._rm, self._limit, self.margin_stop, float(dt), out)
+        if code == laws.NEAR_SINGULAR:
+            st = state.margins
+            worst = min(st, key=st.get)
+            return self._fail(f"too near a singularity: {worst} = {st[worst]:.3g} < {self.margin_stop:.3g}")
         if code != 0:
             return self._fail("non-finite effort computed (model evaluated too near a singularity)")
         return ControlOutput(True, "", out[:n], err[:n].copy(), err[n:].copy(), out[n:2 * n],
@@ -359,9 +365,14 @@ CONTROLLER_ORDER = ("pd", "pid", "pd_precompensation", "computed_torque", "adapt
                     "pd_plus", "pd_compensation")
 
 
+def check_controller_name(name: str) -> str:
+    """``name`` if it is a controller, else ConfigError listing the valid names."""
+    if name not in CONTROLLERS:
+        raise ConfigError(f"controller: unknown controller {name!r}; choose one of {list(CONTROLLER_ORDER)}")
+    return name
+
+
 def make_controller(name: str, model: RobotModel, gains: dict | None = None,
                     effort_limit=None) -> PoseController:
     """Controller by name; unknown names raise ConfigError listing the valid ones."""
-    if name not in CONTROLLERS:
-        raise ConfigError(f"controller: unknown controller {name!r}; choose one of {list(CONTROLLER_ORDER)}")
-    return CONTROLLERS[name](model, gains, effort_limit)
+    return CONTROLLERS[check_controller_name(name)](model, gains, effort_limit)

@@ -80,7 +80,7 @@ def make_engine(state_k, pose_k, regressor_k, accel_k):
     rk4 = rk4_stepper(accel_k)
 
     @njit
-    def run(law, K, Gamma, zlim, theta, th_min, th_max, climit, coulomb_eps, angular,
+    def run(law, K, Gamma, zlim, theta, th_min, th_max, climit, margin_stop, coulomb_eps, angular,
             tkind, tparams, n, off, aux, sim_aux, q0, dt, steps, substeps,
             use_chain, cp, vpc, dmin, dmax, mod, home, alpha, delay,
             rec_chi, rec_chi_true, rec_chid, rec_tcmd, rec_tapp, rec_q, rec_theta, rec_every, stats):
@@ -136,7 +136,7 @@ def make_engine(state_k, pose_k, regressor_k, accel_k):
                     Y = reg_k(buf, off, rm[:n], rm[n:2 * n], aux, coulomb_eps)
                 if ccode == 0:
                     ccode = laws.control_step(law, buf, off, n, dbuf, Y, ref, err, K, Gamma, z, zlim,
-                                              theta, th_min, th_max, rm, climit, dt, out)
+                                              theta, th_min, th_max, rm, climit, margin_stop, dt, out)
                 if ccode == 0:
                     tcmd[:] = out[:n]
                     for i in range(n):

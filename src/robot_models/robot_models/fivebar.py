@@ -540,7 +540,7 @@ class FiveBar(RobotModel):
 
     def __init__(self, params: FiveBarParams | None = None, working_mode=(-1, -1),
                  assembly_mode: int = 1, singularity_margin: float = 0.1,
-                 home_q=(0.0, math.pi / 2)):
+                 home_q=(0.0, math.pi / 2), singularity_stop: float = 0.02):
         self.params = params or FiveBarParams()
         self.params.validate()
         self.working_mode = self._check_working_mode(working_mode)
@@ -548,6 +548,10 @@ class FiveBar(RobotModel):
         if not (0.0 < float(singularity_margin) < 1.0):
             raise ConfigError(f"fivebar singularity_margin: must be in (0, 1), got {singularity_margin!r}")
         self.singularity_margin = float(singularity_margin)
+        if not (0.0 <= float(singularity_stop) < self.singularity_margin):
+            raise ConfigError(f"fivebar singularity_stop: must be in [0, singularity_margin), "
+                              f"got {singularity_stop!r}")
+        self.singularity_stop = float(singularity_stop)
         self._g = self.params.geometry()
         self._th = self.params.theta_dynamic()
         self._fric = self.params.friction_coeffs()
@@ -572,7 +576,8 @@ class FiveBar(RobotModel):
                    working_mode=tuple(kin.get("working_mode", (-1, -1))),
                    assembly_mode=int(kin.get("assembly_mode", 1)),
                    singularity_margin=float(kin.get("singularity_margin", 0.1)),
-                   home_q=kin.get("home_q", (0.0, math.pi / 2)))
+                   home_q=kin.get("home_q", (0.0, math.pi / 2)),
+                   singularity_stop=float(kin.get("singularity_stop", 0.02)))
 
     @staticmethod
     def _check_working_mode(mode):

@@ -14,13 +14,13 @@ import math
 import numpy as np
 
 from ._jit import njit
-from .layout import CHI, CHID, CS, GS, JA, MS, mat, vec
-from .projection import matvec
+from .layout import CHI, CHID, CS, GS, JA, MARG, MS, mat, vec
 
 PD, PID, PD_PRECOMPENSATION, PD_PLUS, PD_COMPENSATION, COMPUTED_TORQUE, ADAPTIVE = range(7)
 LAW_IDS = {"pd": PD, "pid": PID, "pd_precompensation": PD_PRECOMPENSATION, "pd_plus": PD_PLUS,
            "pd_compensation": PD_COMPENSATION, "computed_torque": COMPUTED_TORQUE, "adaptive": ADAPTIVE}
-NONFINITE = 100   # control_step status: the effort came out NaN/Inf
+NONFINITE = 100       # control_step status: the effort came out NaN/Inf
+NEAR_SINGULAR = 101   # control_step status: a singularity measure is below margin_stop
 
 
 @njit(cache=True)
@@ -62,14 +62,21 @@ def _mv_add(A, x, out, scale):
 
 @njit(cache=True)
 def control_step(law, buf, off, n, dbuf, Y, ref, err, K, Gamma, z, zlim, theta, th_min, th_max,
-                 rm, effort_limit, dt, out):
+                 rm, effort_limit, margin_stop, dt, out):
     """One control step; returns a status (0 = ok) and fills ``out`` = [tau, F, sat] (3n).
 
     ``buf`` is the measured state, ``dbuf`` the desired state (PD with precompensation
     only), ``Y`` the regressor at the reference motion ``rm`` (adaptive only).  On
     success the integral ``z`` (PID) or the estimate ``theta`` (adaptive) is advanced
-    in place.  ``effort_limit[i] <= 0`` means no limit on axis i.
+    in place.  ``effort_limit[i] <= 0`` means no limit on axis i.  A measured state
+    whose smallest singularity measure is below ``margin_stop`` is refused
+    (NEAR_SINGULAR, zero output): the model-based terms grow without bound there.
     """
+    for i in range(off[MARG + 1] - off[MARG]):
+        if buf[off[MARG] + i] < margin_stop:
+            for j in range(3 * n):
+                out[j] = 0.0
+            return NEAR_SINGULAR
     e = err[:n]
     ed = err[n:2 * n]
     chid_d = ref[n:2 * n]

@@ -15,7 +15,7 @@ import json
 import sys
 
 from .base import ConfigError
-from .controllers import CONTROLLER_ORDER, make_controller
+from .controllers import CONTROLLER_ORDER, check_controller_name, make_controller
 from .description import available_robots, load_description
 from .report import metrics, write_metrics, write_plots, write_summary
 from .simulation import run_closed_loop
@@ -25,6 +25,7 @@ from .trajectories import TrajectoryError, make_trajectory
 def build_run(desc, controller_name: str, duration: float | None, hardware_effects: bool,
               delay_samples: int | None, dt: float = 1e-3):
     """Everything one run needs: (controller, trajectory, kwargs for run_closed_loop)."""
+    check_controller_name(controller_name)
     model = desc.model
     traj = make_trajectory(desc.trajectory, model.n)
     duration = traj.duration if duration is None else float(duration)

@@ -125,7 +125,8 @@ def run_closed_loop(model: RobotModel, controller: PoseController, trajectory: T
     sim_aux = plant_model.sim_params(coulomb_smoothing)
     wall0 = time.perf_counter()
     z, theta = run(controller.law_id, controller.K, controller.Gamma, controller.zlim, controller.theta,
-                   controller.th_min, controller.th_max, controller._limit, controller.coulomb_smoothing,
+                   controller.th_min, controller.th_max, controller._limit, controller.margin_stop,
+                   controller.coulomb_smoothing,
                    angular, trajectory.kind, trajectory.params, n, model.layout, aux, sim_aux,
                    q0.astype(float), float(dt), steps, int(substeps), use_chain, cp, vpc, dmin, dmax, mod,
                    model.home(), alpha, int(delay_samples), rec["chi"], rec["chi_true"], rec["chi_d"],
@@ -141,7 +142,9 @@ def run_closed_loop(model: RobotModel, controller: PoseController, trajectory: T
     failures = int(stats[engine.CONTROL_FAILURES])
     if failures and ok:
         code = int(stats[engine.FIRST_FAIL_CODE])
-        why = ("non-finite effort" if code == laws.NONFINITE else model.reason_for(code))
+        why = {laws.NONFINITE: "non-finite effort",
+               laws.NEAR_SINGULAR: f"too near a singularity (margin < {controller.margin_stop})"}.get(
+                   code) or model.reason_for(code)
         reason = (f"{failures} control steps failed, first at t = "
                   f"{stats[engine.FIRST_FAIL_STEP] * dt:.3f} s: {why}")
     internal = {}

@@ -31,6 +31,7 @@ kinematics:
   assembly_mode: 1          # P left of B1->B2 (home)
   home_q: [0.0, 1.5707963267948966]
   singularity_margin: 0.2   # min |sin beta_i| and |sin(theta2 - theta1)| for trajectories
+  singularity_stop: 0.05    # below this the controllers refuse to compute (zero output)
   joint_limits:             # rad. ASSUMPTION: software limits around the thesis workspace
     lower: [-1.2, 0.4]      # (the trajectory of 4.7 spans q1 in [-0.27, 0.49], q2 in [0.91, 1.57])
     upper: [1.6, 3.0]

@@ -1,0 +1,36 @@
+import numpy as np
+import pytest
+
+from robot_models.base import ConfigError
+from robot_models.description import available_robots, load_description
+
+
+def test_fivebar_description_loads_with_the_thesis_values():
+    d = load_description("fivebar")
+    assert "fivebar" in available_robots()
+    assert d.model.params.m2 == 0.08535 and d.model.params.l0 == 0.127
+    assert d.gains_for("computed_torque") == {"kp": [2530, 2530], "kv": [73, 73]}
+    assert d.chain.n == 2 and d.velocity_filter_hz == 40.0
+    np.testing.assert_allclose(d.initial_q, [0.0, np.pi / 2])
+
+
+def test_overrides_and_errors_name_the_key(tmp_path):
+    d = load_description("fivebar", {"controllers": {"pd": {"kp": [600, 600]}}})
+    assert d.gains_for("pd")["kp"] == [600, 600] and d.gains_for("pd")["kv"] == [13, 13]
+    with pytest.raises(ConfigError, match="fivebar model.l1"):
+        load_description("fivebar", {"model": {"l1": -0.1}})
+    with pytest.raises(ConfigError, match=r"unknown keys \['mass'\]"):
+        load_description("fivebar", {"model": {"mass": 1.0}})
+    with pytest.raises(ConfigError, match="unknown top-level keys"):
+        load_description("fivebar", {"wheels": 4})
+    with pytest.raises(ConfigError, match="simulation.substeps"):
+        load_description("fivebar", {"simulation": {"substeps": 0}})
+    with pytest.raises(ConfigError, match="joint_limits"):
+        load_description("fivebar", {"kinematics": {"joint_limits": {"lower": [1, 1], "upper": [0, 2]}}})
+    with pytest.raises(ConfigError, match="controllers.pdq"):
+        load_description("fivebar").gains_for("pdq")
+    with pytest.raises(ConfigError, match="not found"):
+        load_description(str(tmp_path / "missing.yaml"))
+    f = tmp_path / "mine.yaml"
+    f.write_text("robot: fivebar\nmodel: {l0: 0.1}\n")
+    assert load_description(str(f)).model.params.l0 == 0.1
