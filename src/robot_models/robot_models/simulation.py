@@ -123,14 +123,21 @@ def run_closed_loop(model: RobotModel, controller: PoseController, trajectory: T
     angular[list(model.angular_pose_indices)] = True
     aux = model.kernel_params()
     sim_aux = plant_model.sim_params(coulomb_smoothing)
-    wall0 = time.perf_counter()
-    z, theta = run(controller.law_id, controller.K, controller.Gamma, controller.zlim, controller.theta,
+
+    def call(nsteps, theta, z_out=None):
+        return run(controller.law_id, controller.K, controller.Gamma, controller.zlim, theta,
                    controller.th_min, controller.th_max, controller._limit, controller.margin_stop,
-                   controller.coulomb_smoothing,
-                   angular, trajectory.kind, trajectory.params, n, model.layout, aux, sim_aux,
-                   q0.astype(float), float(dt), steps, int(substeps), use_chain, cp, vpc, dmin, dmax, mod,
-                   model.home(), alpha, int(delay_samples), rec["chi"], rec["chi_true"], rec["chi_d"],
-                   rec["tau_cmd"], rec["tau_applied"], rec["q"], rec_theta, every, stats)
+                   controller.coulomb_smoothing, angular, trajectory.kind, trajectory.params, n,
+                   model.layout, aux.copy(), sim_aux.copy(), q0.astype(float), float(dt), nsteps,
+                   int(substeps), use_chain, cp, vpc, dmin, dmax, mod, model.home(), alpha,
+                   int(delay_samples), rec["chi"], rec["chi_true"], rec["chi_d"], rec["tau_cmd"],
+                   rec["tau_applied"], rec["q"], rec_theta, every, stats)
+
+    if getattr(run, "signatures", None) == []:      # compile outside the timed run
+        call(0, controller.theta.copy())
+        stats[:] = 0
+    wall0 = time.perf_counter()
+    z, theta = call(steps, controller.theta)
     wall = time.perf_counter() - wall0
     controller.z[:] = z
     last = int(stats[engine.LAST_STEP]) + 1
