@@ -23,5 +23,7 @@ setup(
     license="Apache-2.0",
     extras_require={"test": ["pytest"]},
     entry_points={"console_scripts": [
+        f"{exe} = {package_name}:{exe}" for exe in
+        ("trajectory", "forward_kinematics", "controller", "bridge", "sim_device", "bringup")
     ]},
 )

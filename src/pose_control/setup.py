@@ -23,5 +23,9 @@ setup(
     license="Apache-2.0",
     extras_require={"test": ["pytest"]},
     entry_points={"console_scripts": [
+        "trajectory = pose_control.trajectory_node:main",
+        "forward_kinematics = pose_control.forward_kinematics_node:main",
+        "controller = pose_control.controller_node:main",
+        "bringup = pose_control.bringup:main",
     ]},
 )

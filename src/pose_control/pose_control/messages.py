@@ -32,13 +32,17 @@ class ArrayCodec:
     quantity the layout has a single dimension labelled ``"name[unit]: a1, a2"``.
     """
 
-    def __init__(self, quantities: list[tuple[str, str]], axes: list[str]):
+    def __init__(self, quantities: list[tuple[str, str]], axes: list[str], flat_title: str | None = None):
         self.quantities = list(quantities)
         self.axes = list(axes)
         self.n = len(axes)
         self.size = len(quantities) * self.n
         axis_label = ", ".join(axes)
-        if len(quantities) == 1:
+        if flat_title is not None:
+            # one dimension listing every element, for payloads that are not a grid
+            dims = [MultiArrayDimension(label=f"{flat_title}: {axis_label}", size=self.n, stride=self.n)]
+            self.size = self.n
+        elif len(quantities) == 1:
             name, unit = quantities[0]
             dims = [MultiArrayDimension(label=f"{name}[{unit}]: {axis_label}", size=self.n, stride=self.n)]
         else:
@@ -86,9 +90,33 @@ def desired_codec(pose_names, pose_units) -> ArrayCodec:
     return ArrayCodec([("chi_d", u), ("chi_dot_d", f"{u}/s"), ("chi_ddot_d", f"{u}/s^2")], list(pose_names))
 
 
-def pose_codec(pose_names, pose_units) -> ArrayCodec:
-    u = _common_unit(pose_units)
-    return ArrayCodec([("chi", u), ("chi_dot", f"{u}/s")], list(pose_names))
+def flat_codec(title: str, labels) -> ArrayCodec:
+    """A single labelled dimension listing every element, e.g. ``"pose: x[m], ..."``."""
+    return ArrayCodec([], list(labels), flat_title=title)
+
+
+def pose_codec(model) -> ArrayCodec:
+    """``pose``: chi (n), chi_dot (n), rho (m), rho_dot (m) of the sample (docs/INTERFACES.md).
+
+    rho_dot's first n entries are the measured q_dot, so the controller evaluates the
+    model from exactly the velocity the bridge measured."""
+    labels = [f"{p}[{u}]" for p, u in zip(model.pose_names, model.pose_units)]
+    labels += [f"{p}_dot[{u}/s]" for p, u in zip(model.pose_names, model.pose_units)]
+    units = list(model.joint_units) + ["rad"] * len(model.passive_names)
+    names = list(model.joint_names) + list(model.passive_names)
+    labels += [f"{j}[{u}]" for j, u in zip(names, units)]
+    labels += [f"{j}_dot[{u}/s]" for j, u in zip(names, units)]
+    return flat_codec("chi, chi_dot, rho, rho_dot", labels)
+
+
+def controller_state_codec(model, internal_names) -> ArrayCodec:
+    """``controller_state``: e, e_dot, tau, chi, chi_d, then the law's internal state."""
+    pn, pu = model.pose_names, model.pose_units
+    labels = [f"e_{p}[{u}]" for p, u in zip(pn, pu)] + [f"e_dot_{p}[{u}/s]" for p, u in zip(pn, pu)]
+    labels += [f"tau_{j}[{u}]" for j, u in zip(model.joint_names, model.effort_units)]
+    labels += [f"{p}[{u}]" for p, u in zip(pn, pu)] + [f"{p}_d[{u}]" for p, u in zip(pn, pu)]
+    labels += list(internal_names)
+    return flat_codec("controller state", labels)
 
 
 def _common_unit(units) -> str:

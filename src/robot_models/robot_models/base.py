@@ -191,6 +191,7 @@ class RobotModel(ABC):
     #: compiled kernels (see robot_models.layout); set by each robot class
     state_kernel = None
     pose_kernel = None
+    terms_kernel = None
     accel_kernel = None
     regressor_kernel = None
 
@@ -259,6 +260,25 @@ class RobotModel(ABC):
             raise NotImplementedError(f"{self.name}: state_from_pose(mode=...) not supported")
         return self._state(self.pose_kernel, self._input(chi, self.n, "chi"),
                            self._input(chi_dot, self.n, "chi_dot"), ("chi", "chi_dot"))
+
+    def state_at(self, rho, vel, vel_is_joint: bool = True, chi=None) -> "PoseState":
+        """PoseState at a known configuration ``rho`` (m,) without solving kinematics.
+
+        ``vel`` is q_dot (``vel_is_joint``) or chi_dot; ``chi`` defaults to
+        :meth:`pose_of` (rho).  This is what the controller node uses: the FK node
+        publishes rho, chi and chi_dot."""
+        rho = as_vector(rho, self.m, "rho")
+        vel = as_vector(vel, self.n, "q_dot" if vel_is_joint else "chi_dot")
+        chi = self.pose_of(rho) if chi is None else as_vector(chi, self.n, "chi")
+        lt = self.layout_tuple
+        buf = np.empty(lt[-1])
+        code = self.terms_kernel(rho, chi, vel, bool(vel_is_joint), self._aux, buf)
+        return PoseState(code, self.reason_for(code, buf) if code else "", buf, lt, self.n, self.m,
+                         self.margin_names)
+
+    def pose_of(self, rho) -> np.ndarray:
+        """Pose chi of configuration rho (no solve needed once rho is known)."""
+        raise NotImplementedError(f"{self.name}: pose_of")
 
     def regressor(self, state: "PoseState", chi_dot_r, chi_ddot_r, coulomb_eps: float = 0.0) -> np.ndarray:
         """Y (n, p) with Ms chi_dd_r + Cs chi_dot_r + fs = Y theta (thesis 4.6.5)."""

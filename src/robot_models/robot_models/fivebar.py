@@ -45,7 +45,7 @@ from dataclasses import asdict, dataclass, field, fields
 import numpy as np
 
 from ._jit import njit
-from .base import BAD_INPUT, ConfigError, KinematicsResult, ModelInputError, RobotModel, as_vector
+from .base import BAD_INPUT, ConfigError, KinematicsResult, ModelInputError, PoseState, RobotModel, as_vector
 from .friction import friction_coeffs, friction_kernel
 from .layout import CHI, CHID, CS, JA as JA_, JAI, MARG, MS, Q, QD, RHO, RHOD, SD, SS, make_offsets, mat, vec
 from .projection import project
@@ -535,6 +535,7 @@ class FiveBar(RobotModel):
     reasons = _REASONS
     state_kernel = staticmethod(state_kernel)
     pose_kernel = staticmethod(pose_kernel)
+    terms_kernel = staticmethod(_fill)
     accel_kernel = staticmethod(_joint_accel)
     regressor_kernel = staticmethod(regressor_kernel)
 
@@ -655,6 +656,32 @@ class FiveBar(RobotModel):
         d, e = b2 - b1, p - b1
         return eps, int(np.sign(d[0] * e[1] - d[1] * e[0])) or 1
 
+    def state_from_joints(self, q, qd, guess=None):
+        """PoseState from measured joints.
+
+        With ``guess`` (the previous configuration rho) the assembly mode is kept
+        continuous: near a type-2 singularity, where the two direct-kinematics
+        solutions meet, the one closer to ``guess`` is taken (and becomes the model's
+        assembly mode)."""
+        st = super().state_from_joints(q, qd)
+        if guess is None or st.margins.get("sin_theta21", 1.0) >= self.singularity_margin:
+            return st
+        guess = as_vector(guess, 4, "guess")
+        other_aux = self._aux.copy()
+        other_aux[0] = -other_aux[0]
+        buf = np.empty(self.layout[-1])
+        code = state_kernel(self._input(q, 2, "q"), self._input(qd, 2, "q_dot"), other_aux, buf)
+        if code not in (OK, SINGULAR):
+            return st
+        other = PoseState(code, self.reason_for(code, buf), buf, self.layout_tuple, 2, 4, self.margin_names)
+        d_this = np.abs(np.sin(0.5 * (st.rho - guess))).max() if st.code in (OK, SINGULAR) else np.inf
+        d_other = np.abs(np.sin(0.5 * (other.rho - guess))).max()
+        if d_other < d_this:
+            self.assembly_mode = -self.assembly_mode
+            self._aux[0] = float(self.assembly_mode)
+            return other
+        return st
+
     def state_from_pose(self, chi, chi_dot, mode=None):
         if mode is None:
             return super().state_from_pose(chi, chi_dot)
@@ -662,7 +689,6 @@ class FiveBar(RobotModel):
         aux[1:3] = self._check_working_mode(mode)
         buf = np.empty(self.layout[-1])
         code = pose_kernel(as_vector(chi, 2, "chi"), as_vector(chi_dot, 2, "chi_dot"), aux, buf)
-        from .base import PoseState
         return PoseState(code, self.reason_for(code, buf), buf, self.layout, 2, 4, self.margin_names)
 
     # --------------------------------------------------- non-minimal model (4.38)
@@ -683,17 +709,12 @@ class FiveBar(RobotModel):
             [-(l1 * np.sin(q1) + l2 * np.sin(t1)), l3 * np.sin(q2) + l4 * np.sin(t2), -l2 * np.sin(t1), l4 * np.sin(t2)],
             [l1 * np.cos(q1) + l2 * np.cos(t1), -(l3 * np.cos(q2) + l4 * np.cos(t2)), l2 * np.cos(t1), -l4 * np.cos(t2)]])
 
-    def state_at(self, rho, vel, vel_is_joint: bool = True):
-        """PoseState at a given configuration rho (no kinematics solved)."""
-        from .base import PoseState
+    def pose_of(self, rho) -> np.ndarray:
+        """chi from rho by leg 1 (4.30-4.31)."""
         rho = as_vector(rho, 4, "rho")
-        vel = as_vector(vel, 2, "q_dot" if vel_is_joint else "chi_dot")
         l0, l1, l2 = self._g[0], self._g[1], self._g[2]
-        chi = np.array([l1 * np.cos(rho[0]) - l0 + l2 * np.cos(rho[0] + rho[2]),
-                        l1 * np.sin(rho[0]) + l2 * np.sin(rho[0] + rho[2])])
-        buf = np.empty(self.layout[-1])
-        code = _fill(rho, chi, vel, vel_is_joint, self._aux, buf)
-        return PoseState(code, self.reason_for(code, buf), buf, self.layout, 2, 4, self.margin_names)
+        return np.array([l1 * np.cos(rho[0]) - l0 + l2 * np.cos(rho[0] + rho[2]),
+                         l1 * np.sin(rho[0]) + l2 * np.sin(rho[0] + rho[2])])
 
     def M(self, rho) -> np.ndarray:
         """Non-minimal inertia matrix M(rho) (4, 4), rho = (q1, q2, beta1, beta2)."""

@@ -15,6 +15,9 @@ Kernel contract of a robot model (module-level compiled functions)::
 
     state_kernel(q, qd, aux, out) -> int          # from measured joints
     pose_kernel(chi, chi_dot, aux, out) -> int    # from a pose (inverse kinematics)
+    terms_kernel(rho, chi, vel, vel_is_joint, aux, out) -> int
+                                                  # at a known configuration rho and pose chi,
+                                                  # vel = q_dot or chi_dot (no kinematics solved)
     accel_kernel(q, qd, tau, sim_aux) -> (int, q_ddot)
     regressor_kernel(buf, off, chid_r, chidd_r, aux, coulomb_eps) -> Y (n, p)
 

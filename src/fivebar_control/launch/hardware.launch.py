@@ -1,0 +1,14 @@
+"""`ros2 launch fivebar_control hardware.launch.py [controller:=...] [mode:=realtime|lockstep]`
+
+Hardware: set can_interface:= and can_channel:= to the lab's CAN adapter (e.g.
+socketcan / can0); the bridge starts disabled, call the enable service to drive."""
+import os
+
+from ament_index_python.packages import get_package_share_directory
+
+from pose_control.launch_description import stack_launch_description
+
+
+def generate_launch_description():
+    params = os.path.join(get_package_share_directory("fivebar_control"), "config", "fivebar.yaml")
+    return stack_launch_description("fivebar", "fivebar_control", "hardware", params)

@@ -1,0 +1,12 @@
+"""`ros2 launch fivebar_control sim.launch.py [controller:=...] [mode:=realtime|lockstep]`
+"""
+import os
+
+from ament_index_python.packages import get_package_share_directory
+
+from pose_control.launch_description import stack_launch_description
+
+
+def generate_launch_description():
+    params = os.path.join(get_package_share_directory("fivebar_control"), "config", "fivebar.yaml")
+    return stack_launch_description("fivebar", "fivebar_control", "sim", params)

@@ -1,0 +1,181 @@
+"""Pose-space controller node.
+
+Computes the effort for sample k when it holds both ``pose`` and ``desired`` stamped
+t_k (they travel in parallel from the same joint_states sample), and publishes
+``effort_command`` stamped t_k and ``controller_state``.  It sends nothing while an
+input is missing, malformed, mismatched or while the law refuses (singular state,
+unreachable desired pose) — the bridge's watchdog then zeroes the output — and says
+why in the log (throttled) and on /diagnostics.
+
+Parameters: ``controller`` (the law), ``gains.*`` overriding the robot description's
+gains (empty = the description's), ``apply_effort_limit`` (saturate to the actuators'
+limits, flagged in controller_state and counted).  Service ``reset`` (std_srvs/Trigger)
+clears the integral / adaptive estimate.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from rclpy.node import Node
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
+
+from robot_models.base import ConfigError
+from robot_models.controllers import CONTROLLER_ORDER, Reference, make_controller
+
+from . import common
+from .messages import controller_state_codec, desired_codec, effort_codec, pose_codec
+from .node_main import NodeConfigError, run, stream_qos
+
+GAIN_KEYS = ("kp", "kv", "ki", "integral_limit", "lambda", "kd", "gamma", "theta0")
+
+
+class ControllerNode(Node):
+    def __init__(self, default_robot: str = "fivebar"):
+        super().__init__("controller")
+        self.desc = common.declare_robot(self, default_robot)
+        self.model = m = self.desc.model
+        self.mode, reliable = common.declare_mode(self)
+        name = common.declare(self, "controller", "computed_torque", "Pose-space control law.",
+                              choices=CONTROLLER_ORDER)
+        gains = self.desc.gains_for(name) if name in self.desc.gains else {}
+        for key in GAIN_KEYS:
+            v = common.declare_array(self, f"gains.{key}", f"Gain {key} of the law (diagonal or scalar).")
+            if v:
+                gains[key] = v[0] if len(v) == 1 else v
+        limit = common.declare(self, "apply_effort_limit", True, "Saturate the effort to the actuators' "
+                               "effort_limit (flagged and counted); the bridge limits it again.")
+        self.dt_nominal = common.declare(self, "dt", 0.001, "Nominal sample period (s), used when two "
+                                         "consecutive stamps do not give it.", lo=1e-5, hi=0.1)
+        try:
+            self.ctrl = make_controller(name, m, gains, self.desc.chain.effort_limit
+                                        if (limit and self.desc.chain is not None) else None)
+        except ConfigError as exc:
+            raise NodeConfigError(f"gains of {name}: {exc}") from None
+        internal = self.ctrl.internal_state()
+        self.internal_names = [f"{k}[{i}]" for k, v in internal.items() for i in range(len(v))]
+        if name == "adaptive":
+            self.internal_names = [f"theta_hat_{t}" for t in m.theta_names]
+        self.pose_codec = pose_codec(m)
+        self.desired_codec = desired_codec(m.pose_names, m.pose_units)
+        self.effort_codec = effort_codec(m.joint_names, m.effort_units)
+        self.state_codec = controller_state_codec(m, self.internal_names)
+        n = m.n
+        self.state_payload = np.zeros(5 * n + len(self.internal_names))
+        self.pose = None          # (stamp, payload)
+        self.desired = None
+        self.last_stamp = None
+        self.last_command = None
+        self.counts = {"commands": 0, "refused": 0, "rejected_inputs": 0, "unmatched": 0, "saturated": 0}
+        self.last_reason = ""
+        self.compute_us = common.Stats()
+        self.throttle = common.Throttle()
+        qos = stream_qos(reliable)
+        self.cmd_pub = self.create_publisher(Float64MultiArray, "effort_command", qos)
+        self.state_pub = self.create_publisher(Float64MultiArray, "controller_state", qos)
+        self.create_subscription(Float64MultiArray, "pose", self.on_pose, qos)
+        self.create_subscription(Float64MultiArray, "desired", self.on_desired, qos)
+        self.create_service(Trigger, "~/reset", self.on_reset)
+        self.diag_pub = self.create_publisher(common.DiagnosticArray, "/diagnostics", 10)
+        self.create_timer(0.5, self.publish_diagnostics)
+        self.get_logger().info(f"{name} controller for {m.name}, gains {self.ctrl.gains}")
+
+    # ------------------------------------------------------------------ inputs
+    def on_pose(self, msg):
+        stamp, payload, why = self.pose_codec.decode(msg)
+        if stamp is None:
+            return self._reject(f"pose rejected: {why}")
+        self.pose = (stamp, payload)
+        self.step()
+
+    def on_desired(self, msg):
+        stamp, payload, why = self.desired_codec.decode(msg)
+        if stamp is None:
+            return self._reject(f"desired rejected: {why}")
+        self.desired = (stamp, payload)
+        self.step()
+
+    def _reject(self, reason):
+        self.counts["rejected_inputs"] += 1
+        self._say(reason)
+
+    def _say(self, reason):
+        self.last_reason = reason
+        if self.throttle(reason[:24]):
+            self.get_logger().warning(reason)
+
+    # -------------------------------------------------------------------- step
+    def step(self):
+        if self.pose is None or self.desired is None:
+            return
+        ps, pp = self.pose
+        ds, dp = self.desired
+        if ps != ds:
+            if max(ps, ds) - min(ps, ds) > 2 * int(self.dt_nominal * 1e9):
+                self.counts["unmatched"] += 1
+                self._say(f"pose and desired of different samples ({ps} vs {ds} ns): waiting")
+            return
+        if ps == self.last_stamp:
+            # the same sample again (a lockstep bridge repeating it): repeat the command, no new step
+            if self.last_command is not None:
+                self.cmd_pub.publish(self.last_command)
+            return
+        t0 = time.perf_counter_ns()
+        n, mm = self.model.n, self.model.m
+        dt = self.dt_nominal
+        if self.last_stamp is not None and 0 < ps - self.last_stamp <= 10 * int(self.dt_nominal * 1e9):
+            dt = (ps - self.last_stamp) * 1e-9
+        self.last_stamp = ps
+        # the model at the measured configuration and joint velocity (rho_dot[:n] = q_dot)
+        st = self.model.state_at(pp[2 * n:2 * n + mm], pp[2 * n + mm:2 * n + mm + n], chi=pp[:n])
+        out = self.ctrl.compute(st, Reference.from_buffer(dp), dt)
+        if not out.ok:
+            self.counts["refused"] += 1
+            self.last_command = None
+            self._say(f"no command for sample {ps}: {out.reason}")
+            return
+        cmd = self.effort_codec.encode(ps, out.tau)
+        self.cmd_pub.publish(cmd)
+        self.last_command = cmd
+        self.counts["commands"] += 1
+        if out.saturated.any():
+            self.counts["saturated"] += 1
+        sp = self.state_payload
+        sp[:n] = out.error
+        sp[n:2 * n] = out.error_dot
+        sp[2 * n:3 * n] = out.tau
+        sp[3 * n:4 * n] = pp[:n]
+        sp[4 * n:5 * n] = dp[:n]
+        internal = self.ctrl.internal_state()
+        if internal:
+            sp[5 * n:] = np.concatenate(list(internal.values()))
+        self.state_pub.publish(self.state_codec.encode(ps, sp))
+        self.compute_us.add((time.perf_counter_ns() - t0) / 1e3)
+
+    def on_reset(self, request, response):
+        self.ctrl.reset()
+        response.success = True
+        response.message = f"{self.ctrl.name}: internal state reset"
+        return response
+
+    def publish_diagnostics(self):
+        level, msg = common.OK, "ok"
+        if self.counts["refused"] or self.counts["rejected_inputs"]:
+            level, msg = common.WARN, self.last_reason
+        if self.counts["commands"] == 0:
+            level, msg = common.WARN, self.last_reason or "no inputs yet (pose, desired)"
+        values = dict(self.counts)
+        values["compute_us"] = self.compute_us.summary()
+        values["controller"] = self.ctrl.name
+        st = common.status(f"{self.get_namespace().strip('/')}/controller", self.model.name, level, msg, values)
+        self.diag_pub.publish(common.diagnostics_msg(self, [st]))
+
+
+def main(args=None, default_robot: str = "fivebar") -> int:
+    return run(lambda: ControllerNode(default_robot), args)
+
+
+if __name__ == "__main__":
+    import sys
+    sys.exit(main())

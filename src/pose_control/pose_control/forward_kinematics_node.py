@@ -1,0 +1,104 @@
+"""Forward-kinematics node: joint_states -> pose (chi, chi_dot, rho, rho_dot) and configuration.
+
+For every sample it solves the direct kinematics (keeping the assembly mode / the
+numerical branch continuous by starting from the previous configuration), computes
+chi_dot = J_A q_dot, and publishes ``pose`` (Float64MultiArray: chi, chi_dot, rho,
+rho_dot, stamped with the sample) and ``configuration`` (JointState of the active and passive
+joints, for visualisation).  A sample it cannot solve (no assembly, singular) is not
+published, so nothing downstream acts on it; the reason goes to the log (throttled)
+and to /diagnostics, with the singularity margins.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from . import common
+from .messages import check_joint_state, joint_state, pose_codec, stamp_to_ns
+from .node_main import run, stream_qos
+
+
+class ForwardKinematicsNode(Node):
+    def __init__(self, default_robot: str = "fivebar"):
+        super().__init__("forward_kinematics")
+        self.desc = common.declare_robot(self, default_robot)
+        self.model = m = self.desc.model
+        self.mode, reliable = common.declare_mode(self)
+        self.codec = pose_codec(m)
+        self.names = list(m.joint_names) + list(m.passive_names)
+        self.payload = np.zeros(2 * m.n + 2 * m.m)
+        self.previous_rho = None
+        self.published = 0
+        self.failed = 0
+        self.rejected = 0
+        self.last_reason = ""
+        self.min_margins = {}
+        self.compute_us = common.Stats()
+        self.throttle = common.Throttle()
+        qos = stream_qos(reliable)
+        self.pose_pub = self.create_publisher(Float64MultiArray, "pose", qos)
+        self.config_pub = self.create_publisher(JointState, "configuration", qos)
+        self.sub = self.create_subscription(JointState, "joint_states", self.on_joint_states, qos)
+        self.diag_pub = self.create_publisher(common.DiagnosticArray, "/diagnostics", 10)
+        self.create_timer(0.5, self.publish_diagnostics)
+
+    def on_joint_states(self, msg: JointState):
+        t0 = time.perf_counter_ns()
+        q, qd, why = check_joint_state(msg, self.model.joint_names)
+        if q is None:
+            self.rejected += 1
+            self._warn(f"joint_states rejected: {why}")
+            return
+        st = self.model.state_from_joints(q, qd, guess=self.previous_rho)
+        if not st.ok:
+            self.failed += 1
+            self._warn(f"sample not published: {st.reason}")
+            return
+        self.previous_rho = st.rho.copy()
+        n, mm = self.model.n, self.model.m
+        p = self.payload
+        p[:n] = st.chi
+        p[n:2 * n] = st.chi_dot
+        p[2 * n:2 * n + mm] = st.rho
+        p[2 * n + mm:] = st.rho_dot
+        stamp = stamp_to_ns(msg.header.stamp)
+        self.pose_pub.publish(self.codec.encode(stamp, p))
+        self.config_pub.publish(joint_state(stamp, self.names, st.rho, st.rho_dot, []))
+        self.published += 1
+        for k, v in st.margins.items():
+            if v < self.min_margins.get(k, np.inf):
+                self.min_margins[k] = v
+        self.compute_us.add((time.perf_counter_ns() - t0) / 1e3)
+
+    def _warn(self, reason):
+        self.last_reason = reason
+        if self.throttle(reason[:24]):
+            self.get_logger().warning(reason)
+
+    def publish_diagnostics(self):
+        level, msg = common.OK, "ok"
+        margin = min(self.min_margins.values()) if self.min_margins else 1.0
+        if self.failed:
+            level, msg = common.ERROR, self.last_reason
+        elif margin < self.model.singularity_margin:
+            level, msg = common.WARN, f"near a singularity: smallest measure {margin:.3f}"
+        values = {"published": self.published, "failed": self.failed, "rejected": self.rejected,
+                  "compute_us": self.compute_us.summary()}
+        values.update({f"min_{k}": v for k, v in self.min_margins.items()})
+        self.min_margins = {}
+        st = common.status(f"{self.get_namespace().strip('/')}/forward_kinematics", self.model.name, level, msg,
+                           values)
+        self.diag_pub.publish(common.diagnostics_msg(self, [st]))
+
+
+def main(args=None, default_robot: str = "fivebar") -> int:
+    return run(lambda: ForwardKinematicsNode(default_robot), args)
+
+
+if __name__ == "__main__":
+    import sys
+    sys.exit(main())

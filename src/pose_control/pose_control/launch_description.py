@@ -1,0 +1,37 @@
+"""The launch description of the whole stack, shared by the robots' launch files.
+
+Only imported by ``ros2 launch`` (launch / launch_ros come with a full ROS 2 install;
+they are not on PyPI, see ENVIRONMENT.md).  Arguments: ``controller``, ``mode``
+(realtime | lockstep), ``backend`` (sim | hardware), ``can_interface``,
+``can_channel``, ``params_file`` (a ros__parameters YAML for all nodes).
+"""
+from __future__ import annotations
+
+
+def stack_launch_description(robot: str, package: str, backend: str, params_file: str):
+    from launch import LaunchDescription
+    from launch.actions import DeclareLaunchArgument
+    from launch.substitutions import LaunchConfiguration
+    from launch_ros.actions import Node
+
+    args = [
+        DeclareLaunchArgument("controller", default_value="computed_torque", description="pose-space law"),
+        DeclareLaunchArgument("mode", default_value="realtime", description="realtime or lockstep"),
+        DeclareLaunchArgument("backend", default_value=backend, description="sim or hardware"),
+        DeclareLaunchArgument("can_interface", default_value="socketcan", description="python-can interface"),
+        DeclareLaunchArgument("can_channel", default_value="can0", description="CAN channel"),
+        DeclareLaunchArgument("params_file", default_value=params_file, description="node parameters YAML"),
+    ]
+    common = [LaunchConfiguration("params_file"), {"robot": robot, "mode": LaunchConfiguration("mode")}]
+    nodes = [
+        Node(package=package, executable="controller", namespace=robot, output="screen",
+             parameters=common + [{"controller": LaunchConfiguration("controller")}]),
+        Node(package=package, executable="forward_kinematics", namespace=robot, output="screen",
+             parameters=common),
+        Node(package=package, executable="trajectory", namespace=robot, output="screen", parameters=common),
+        Node(package=package, executable="bridge", namespace=robot, output="screen",
+             parameters=common + [{"backend": LaunchConfiguration("backend"),
+                                   "can.interface": LaunchConfiguration("can_interface"),
+                                   "can.channel": LaunchConfiguration("can_channel")}]),
+    ]
+    return LaunchDescription(args + nodes)

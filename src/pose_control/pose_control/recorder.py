@@ -1,0 +1,94 @@
+"""Records a run of the stack: controller_state, joint_states and /diagnostics.
+
+Samples are indexed by their stamp, k = (t_k - t_0) / dt with t_0 the stamp of the
+first controller_state, so a lost or repeated message cannot shift the record; the
+number of samples missing is counted.
+"""
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from .messages import STAMP_WORDS, stamp_to_ns
+
+
+class Recorder(Node):
+    def __init__(self, model, duration: float, reliable: bool, dt: float = 1e-3, namespace: str = ""):
+        super().__init__("recorder", namespace=namespace)
+        self.model = model
+        self.dt_ns = int(round(dt * 1e9))
+        self.N = int(round(duration / dt)) + 1
+        n = model.n
+        self.cstate = np.full((self.N, 5 * n), np.nan)
+        self.effort = np.full((self.N + 1, n), np.nan)
+        self.position = np.full((self.N + 1, n), np.nan)
+        self.internal: list[np.ndarray] = []
+        self.t0 = None
+        self.received = 0
+        self.duplicates = 0
+        self.first_js = None
+        self.done = threading.Event()
+        self.diagnostics: dict[str, dict] = {}
+        self.diag_levels: dict[str, int] = {}
+        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000,
+                         reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT)
+        self.create_subscription(Float64MultiArray, "controller_state", self.on_state, qos)
+        self.create_subscription(JointState, "joint_states", self.on_joint_states, qos)
+        self.create_subscription(DiagnosticArray, "/diagnostics", self.on_diagnostics, 100)
+
+    def on_state(self, msg):
+        data = msg.data
+        stamp = int(data[0]) * 1_000_000_000 + int(data[1])
+        if self.t0 is None:
+            self.t0 = stamp
+        k = (stamp - self.t0) // self.dt_ns
+        if not 0 <= k < self.N:
+            return
+        n = self.model.n
+        row = np.asarray(data[STAMP_WORDS:STAMP_WORDS + 5 * n])
+        if not np.isnan(self.cstate[k, 0]):
+            self.duplicates += 1
+        self.cstate[k] = row
+        if len(data) > STAMP_WORDS + 5 * n and k % 10 == 0:
+            self.internal.append(np.asarray(data[STAMP_WORDS + 5 * n:]))
+        self.received += 1
+        if k == self.N - 1:
+            self.done.set()
+
+    def on_joint_states(self, msg):
+        stamp = stamp_to_ns(msg.header.stamp)
+        if self.t0 is None:
+            return
+        k = (stamp - self.t0) // self.dt_ns
+        if 0 <= k <= self.N and len(msg.effort) == self.model.n:
+            # the effort in sample k is what was applied over [t_(k-1), t_k)
+            self.effort[k] = msg.effort
+            self.position[k] = msg.position
+
+    def on_diagnostics(self, msg):
+        for st in msg.status:
+            self.diagnostics[st.name] = {kv.key: kv.value for kv in st.values}
+            self.diagnostics[st.name]["_message"] = st.message
+            self.diag_levels[st.name] = st.level[0] if isinstance(st.level, bytes) else int(st.level)
+
+    def record(self):
+        """(RunRecord, missing samples) of what was received."""
+        from robot_models.simulation import RunRecord
+        n = self.model.n
+        c = self.cstate
+        missing = int(np.isnan(c[:, 0]).sum())
+        tau_applied = self.effort[1:self.N + 1].copy()
+        tau_applied[np.isnan(tau_applied)] = 0.0
+        rec = RunRecord(robot=self.model.name, controller="", hardware_effects=True, dt=self.dt_ns * 1e-9,
+                        t=np.arange(self.N) * self.dt_ns * 1e-9, chi=c[:, 3 * n:4 * n], chi_true=c[:, 3 * n:4 * n],
+                        chi_d=c[:, 4 * n:5 * n], tau_cmd=c[:, 2 * n:3 * n], tau_applied=tau_applied,
+                        q=self.position[:self.N])
+        if self.internal:
+            rec.internal["theta_hat"] = np.array(self.internal)
+        return rec, missing
