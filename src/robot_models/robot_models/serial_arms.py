@@ -73,6 +73,8 @@ _REASONS_TB = {
 }
 #: below this the kernels refuse to divide (a value, not an exception)
 NUMERICAL_FLOOR = 1e-9
+#: the grasp simulation stops when |sin(theta3 - theta2)| of the closed chain drops below this
+DEAD_POINT_MARGIN = 0.05
 #: state-buffer layouts: Serial2R n = m = 2 with one margin, Teachbot n = m = 3 with two
 OFF2 = make_offsets(2, 2, 1)
 OFF3 = make_offsets(3, 3, 2)
@@ -820,7 +822,7 @@ def _cc_terms(qp, qpd, l1, l2, l3, cx, cy, th):
     phi(q') = l1 e(theta1) + l2 e(theta2) + l3 e(theta3) - contact  (2 constraints)
     alpha(q') = theta1                                              (independent coordinate)
     gamma = d[phi; alpha]/dq' (3x3), R = gamma^{-1} [0; 0; 1] (3,), R_dot = d/dt R along
-    q'_dot.  M', C', g' are the arm's absolute-angle terms (eqs. 27-29 corrected) padded
+    the given q'_dot (a time derivative: it already contains the rate).  M', C', g' are the arm's absolute-angle terms (eqs. 27-29 corrected) padded
     with a zero row/column for the massless tool.
     Returns (code, phi, D, R, R_dot, M', C', g', margin) with margin = |sin(theta3 - theta2)|.
     """
@@ -884,7 +886,7 @@ def _cc_accel(qp, u, tau, aux):
     code, phi, D, R, Rd, M, C, g, margin = _cc_terms(qp, qpd, aux[0], aux[1], aux[2], aux[3], aux[4],
                                                      aux[5:10])
     A = R.reshape((3, 1)).copy()
-    Ad = (Rd * u).reshape((3, 1)).copy()
+    Ad = Rd.reshape((3, 1)).copy()          # Rd is already d/dt R along q'_dot = R u
     Ms, Cs, gs = project(A, Ad, M, C, g)
     bt = R[0] * (tau[0] - tau[1]) + R[1] * tau[1]
     ud = (bt - Cs[0, 0] * u - gs[0]) / Ms[0, 0]
@@ -929,7 +931,10 @@ class ClosedChain:
     with Q' = (tau1 - tau2, tau2, 0).  Two motors drive one DOF (redundant actuation):
     the motion fixes only b . tau, the rest of tau is an internal force that the
     contact reaction lambda absorbs (:meth:`distribute`).  Singular (dead point of the
-    four-bar) when link 2 and the tool are aligned, sin(theta3 - theta2) -> 0.
+    four-bar) when link 2 and the tool are aligned, sin(theta3 - theta2) -> 0: there
+    theta1 reverses, so alpha = theta1 (the paper's choice) stops being a coordinate and
+    a motion through it switches the assembly mode (:meth:`assembly_of`).  The margin
+    |sin(theta3 - theta2)| is :meth:`margin`.
     """
 
     def __init__(self, model: Serial2R, contact, tool_length: float):
@@ -980,9 +985,11 @@ class ClosedChain:
         return float(self._terms(qp)[8])
 
     def input_map(self, qp) -> np.ndarray:
-        """b(q') (2,): R^T Q' = b . tau; b = (R1 - R2, R2) with R1 = 1."""
+        """b(q') (2,): R^T Q' = R1 (tau1 - tau2) + R2 tau2 = b . tau, b = (R1, R2 - R1), R1 = 1.
+
+        b2 = R2 - R1 is the elbow motor's rate per unit alpha_dot."""
         R = self.R(qp)
-        return np.array([R[0] - R[1], R[1]])
+        return np.array([R[0], R[1] - R[0]])
 
     def full_terms(self, qp, qpd):
         """(M', C', g') (3x3, 3x3, 3) of the unconstrained chain arm + massless tool."""
@@ -994,36 +1001,43 @@ class ClosedChain:
         R = self.R(qp)
         out = self._ok_terms(qp, R * float(alpha_dot))
         A = R.reshape(3, 1)
-        Ad = (out[4] * float(alpha_dot)).reshape(3, 1)
+        Ad = out[4].reshape(3, 1)             # d/dt R along q'_dot = R alpha_dot
         Ms, Cs, gs = project(A, Ad, out[5], out[6], out[7])
         return float(Ms[0, 0]), float(Cs[0, 0]), float(gs[0])
 
-    def position(self, alpha: float, elbow: int = -1) -> KinematicsResult:
-        """Position analysis: q' from alpha = theta1 (elbow E = l1 e(alpha), wrist W on the
-        circles |W - E| = l2 and |W - contact| = l3; ``elbow`` = sign(sin(theta2 - theta1)),
-        the same branch convention as the open arm)."""
+    def assembly_of(self, qp) -> int:
+        """Assembly mode of the four-bar at q': sign((contact - E) x (W - E)), E the elbow,
+        W the wrist (+1: the wrist to the left of the line elbow -> contact)."""
+        th = as_vector(qp, 3, "q'")
+        l1, l2 = self.model.params.l1, self.model.params.l2
+        E = l1 * np.array([math.cos(th[0]), math.sin(th[0])])
+        W = E + l2 * np.array([math.cos(th[1]), math.sin(th[1])])
+        d, w = self.contact - E, W - E
+        return 1 if d[0] * w[1] - d[1] * w[0] >= 0 else -1
+
+    def position(self, alpha: float, assembly: int) -> KinematicsResult:
+        """Position analysis: q' from alpha = theta1 in assembly mode ``assembly``
+        (:meth:`assembly_of`): the elbow E = l1 e(alpha), the wrist W on the circles
+        |W - E| = l2 and |W - contact| = l3."""
         a = float(as_vector(alpha, 1, "alpha")[0])
+        if assembly not in (-1, 1):
+            raise ModelInputError(f"assembly: must be +1 or -1, got {assembly!r}")
         l1, l2, l3 = self.model.params.l1, self.model.params.l2, self.l3
         E = l1 * np.array([math.cos(a), math.sin(a)])
         d = self.contact - E
         dist = float(np.hypot(*d))
         if not (abs(l2 - l3) <= dist <= l2 + l3) or dist < NUMERICAL_FLOOR:
             return KinematicsResult(False, f"no assembly: elbow-to-contact distance {dist:.6g} m outside "
-                                           f"[{abs(l2 - l3):.6g}, {l2 + l3:.6g}] m at alpha = {a:.6g} rad")
+                                           f"[{abs(l2 - l3):.6g}, {l2 + l3:.6g}] m at alpha = {a:.6g} rad",
+                                    mode=(assembly,))
         v = (l2 * l2 - l3 * l3 + dist * dist) / (2 * dist)
         hgt = math.sqrt(max(l2 * l2 - v * v, 0.0))
         ux, uy = d / dist
-        best = None
-        for sgn in (1.0, -1.0):
-            W = E + v * np.array([ux, uy]) + sgn * hgt * np.array([-uy, ux])
-            th2 = math.atan2(W[1] - E[1], W[0] - E[0])
-            th3 = math.atan2(self.contact[1] - W[1], self.contact[0] - W[0])
-            if (1 if math.sin(th2 - a) >= 0 else -1) == elbow:
-                best = np.array([a, th2, th3])
-                break
-        if best is None:
-            return KinematicsResult(False, f"no assembly in elbow mode {elbow} at alpha = {a:.6g} rad")
-        return KinematicsResult(True, "", rho=best, q=self.model.motor_angles(best[:2]), mode=(elbow,))
+        W = E + v * np.array([ux, uy]) + assembly * hgt * np.array([-uy, ux])
+        th2 = math.atan2(W[1] - E[1], W[0] - E[0])
+        th3 = math.atan2(self.contact[1] - W[1], self.contact[0] - W[0])
+        qp = np.array([a, th2, th3])
+        return KinematicsResult(True, "", rho=qp, q=self.model.motor_angles(qp[:2]), mode=(assembly,))
 
     def distribute(self, qp, alpha_dot: float, alpha_ddot: float, normal_force: float | None = 0.0,
                    normal=(0.0, 1.0)):
@@ -1252,6 +1266,10 @@ def simulate_grasp(model: Serial2R, task: GraspTask | None = None, q0=None) -> G
         rec["th3"][k] = qp[2]
         rec["phi"][k] = float(np.linalg.norm(cc.constraint(qp)))
         rec["err"][k] = abs(e)
+        if cc.margin(qp) < DEAD_POINT_MARGIN:
+            raise ModelInputError(f"grasp closed phase at t = {t:.3f} s: the four-bar is near a dead point "
+                                  f"(|sin(theta3 - theta2)| = {cc.margin(qp):.3g}), where alpha = theta1 "
+                                  f"stops being a coordinate; choose a smaller tool_angle_goal")
         qp, u = cc.step(qp, u, tau, dt, sub)
     t_all = np.arange(N) * dt
     phase = np.r_[np.zeros(n_open, dtype=int), np.ones(n_closed, dtype=int)]
