@@ -17,7 +17,7 @@ setup(
     maintainer_email="maintainers@parallel-robots.example.org",
     description="ROS-free models of the lab's robots: kinematics, dynamics, pose-space control, simulation.",
     license="Apache-2.0",
-    extras_require={"test": ["pytest", "hypothesis"]},
+    extras_require={"test": ["pytest", "hypothesis", "roboticstoolbox-python"]},
     entry_points={"console_scripts": [
         "simulate = robot_models.simulate:main",
     ]},
