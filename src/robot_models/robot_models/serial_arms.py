@@ -123,6 +123,13 @@ def _params_from_dict(cls, d, owner):
     return p
 
 
+def _kin_float(kin: dict, key: str, default: float, owner: str) -> float:
+    v = kin.get(key, default)
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise ConfigError(f"{owner} kinematics.{key}: must be a number, got {v!r}")
+    return float(v)
+
+
 def _check_signs(mode, count: int, what: str) -> tuple:
     try:
         vals = tuple(int(v) for v in mode)
@@ -650,8 +657,8 @@ class Serial2R(_SerialBase):
             raise ConfigError(f"serial2r kinematics: unknown keys {sorted(unknown)} (expected {sorted(known)})")
         try:
             return cls(Serial2RParams.from_dict(cfg.get("model")),
-                       working_mode=tuple(kin.get("working_mode", (-1,))),
-                       singularity_margin=float(kin.get("singularity_margin", 0.2)),
+                       working_mode=kin.get("working_mode", (-1,)),
+                       singularity_margin=_kin_float(kin, "singularity_margin", 0.2, "serial2r"),
                        home_q=kin.get("home_q", (1.2100202043556711, -1.8988356252166603)),
                        tool_length=kin.get("tool_length", 0.10))
         except ModelInputError as exc:
@@ -1652,8 +1659,8 @@ class Teachbot(_SerialBase):
             raise ConfigError(f"teachbot kinematics: unknown keys {sorted(unknown)} (expected {sorted(known)})")
         try:
             return cls(TeachbotParams.from_dict(cfg.get("model")),
-                       working_mode=tuple(kin.get("working_mode", (1, -1))),
-                       singularity_margin=float(kin.get("singularity_margin", 0.15)),
+                       working_mode=kin.get("working_mode", (1, -1)),
+                       singularity_margin=_kin_float(kin, "singularity_margin", 0.15, "teachbot"),
                        home_q=kin.get("home_q", (0.0, math.pi / 4, -math.pi / 2)))
         except ModelInputError as exc:
             raise ConfigError(f"teachbot kinematics: {exc}") from None

@@ -603,6 +603,12 @@ def test_configuration_errors_name_the_key():
         Serial2R.from_config({"model": {"m1": -1.0}})
     with pytest.raises(ConfigError, match="working_mode"):
         Serial2R.from_config({"kinematics": {"working_mode": [2]}})
+    with pytest.raises(ConfigError, match="working_mode"):
+        Serial2R.from_config({"kinematics": {"working_mode": -1}})
+    with pytest.raises(ConfigError, match="kinematics.singularity_margin"):
+        Teachbot.from_config({"kinematics": {"singularity_margin": "big"}})
+    with pytest.raises(ConfigError, match="home_q"):
+        Teachbot.from_config({"kinematics": {"home_q": [0.0, 1.0]}})
     with pytest.raises(ConfigError, match="kinematics.tool_length"):
         Serial2R.from_config({"kinematics": {"tool_length": 0.0}})
     with pytest.raises(ConfigError, match="model.fv_pos"):
