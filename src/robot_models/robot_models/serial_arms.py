@@ -366,6 +366,12 @@ def s2_state_kernel(q, qd, aux, out):
 
 
 @njit(cache=True)
+def s2_terms_kernel(rho, chi, vel, vel_is_joint, aux, out):
+    """State at configuration rho = q (layout contract); chi follows from q."""
+    return _s2_fill(rho, vel, vel_is_joint, aux, out)
+
+
+@njit(cache=True)
 def s2_pose_kernel(chi, chid, aux, out):
     """State at pose chi (inverse kinematics in elbow mode aux[0])."""
     if not (_finite(chi) and _finite(chid)):
@@ -476,16 +482,9 @@ class _SerialBase(RobotModel):
         return PoseState(code, self.reason_for(code, buf), buf, self.layout_tuple, self.n, self.m,
                          self.margin_names)
 
-    def state_at(self, q, vel, vel_is_joint: bool = True) -> PoseState:
-        """PoseState at joints q with joint (default) or pose velocity ``vel``."""
-        if vel_is_joint:
-            return self.state_from_joints(q, vel)
-        q = as_vector(q, self.n, "q")
-        vel = as_vector(vel, self.n, "chi_dot")
-        buf = np.empty(self.layout[-1])
-        code = self._fill(q, vel, False, self._aux, buf)
-        return PoseState(code, self.reason_for(code, buf), buf, self.layout_tuple, self.n, self.m,
-                         self.margin_names)
+    def pose_of(self, rho) -> np.ndarray:
+        """chi of configuration rho = q (the direct kinematics)."""
+        return self.forward_kinematics(rho).chi
 
     def _ok_state(self, q, qd, what):
         st = self.state_from_joints(q, qd)
@@ -608,6 +607,7 @@ class Serial2R(_SerialBase):
     all_modes = ((1,), (-1,))
     _mode_names = ("elbow",)
     state_kernel = staticmethod(s2_state_kernel)
+    terms_kernel = staticmethod(s2_terms_kernel)
     pose_kernel = staticmethod(s2_pose_kernel)
     accel_kernel = staticmethod(s2_accel_kernel)
     regressor_kernel = staticmethod(s2_regressor_kernel)
@@ -1560,6 +1560,12 @@ def tb_state_kernel(q, qd, aux, out):
 
 
 @njit(cache=True)
+def tb_terms_kernel(rho, chi, vel, vel_is_joint, aux, out):
+    """State at configuration rho = q (layout contract); chi follows from q."""
+    return _tb_fill(rho, vel, vel_is_joint, aux, out)
+
+
+@njit(cache=True)
 def tb_pose_kernel(chi, chid, aux, out):
     """State at pose chi (inverse kinematics in working mode aux[0:2])."""
     if not (_finite(chi) and _finite(chid)):
@@ -1614,6 +1620,7 @@ class Teachbot(_SerialBase):
     all_modes = ((1, 1), (1, -1), (-1, 1), (-1, -1))
     _mode_names = ("shoulder", "elbow")
     state_kernel = staticmethod(tb_state_kernel)
+    terms_kernel = staticmethod(tb_terms_kernel)
     pose_kernel = staticmethod(tb_pose_kernel)
     accel_kernel = staticmethod(tb_accel_kernel)
     regressor_kernel = None
