@@ -89,16 +89,19 @@ trajectory:                 # thesis 5.86-5.87: c1 = c2 = c3 = dz = 0.02 m, c4 =
   kappa: 0.01
   duration: 30.0            # the ramp settles by 10 s; two full 10 s periods follow
 
-# Pose-space gains.  The thesis gives none for the Hexapod: chosen for omega_n = 30 rad/s,
-# zeta = 1 on each axis with the diagonal of Ms at home, Ms = diag(42.2, 42.2, 271.6 kg,
-# 4.86, 8.75, 8.75 kg*m^2):  Kp = Ms_ii omega_n^2 [N/m | N*m/rad], Kv = 2 zeta omega_n Ms_ii.
+# Pose-space gains.  The thesis gives none for the Hexapod: chosen for omega_n = 50 rad/s,
+# zeta = 1 on each axis (the bandwidth of the thesis's five-bar computed torque, Kp = 2530)
+# with the diagonal of Ms at home, Ms = diag(42.2, 42.2, 271.6 kg, 4.86, 8.75, 8.75 kg*m^2):
+# Kp = Ms_ii omega_n^2 [N/m | N*m/rad], Kv = 2 zeta omega_n Ms_ii, Ki = Ms_ii omega_n^3 / 5
+# (a fifth of the Routh bound Kv Kp / Ms_ii).  The rail friction (8 N Coulomb) is not in
+# any model-based law, so the model-based laws track about as well as PD with these gains.
 controllers:
-  pd:                 {kp: [38000, 38000, 245000, 4400, 7900, 7900], kv: [2530, 2530, 16300, 290, 525, 525]}
-  pid:                {kp: [38000, 38000, 245000, 4400, 7900, 7900], kv: [2530, 2530, 16300, 290, 525, 525],
-                       ki: [228000, 228000, 1470000, 26000, 47000, 47000],     # Ms_ii omega_n^3 / 5
-                       integral_limit: [0.002, 0.002, 0.002, 0.01, 0.01, 0.01]}  # m*s, rad*s
-  pd_precompensation: {kp: [38000, 38000, 245000, 4400, 7900, 7900], kv: [2530, 2530, 16300, 290, 525, 525]}
-  pd_plus:            {kp: [38000, 38000, 245000, 4400, 7900, 7900], kv: [2530, 2530, 16300, 290, 525, 525]}
-  pd_compensation:    {kp: [38000, 38000, 245000, 4400, 7900, 7900], kv: [2530, 2530, 16300, 290, 525, 525]}
-  computed_torque:    {kp: 900.0, kv: 60.0}     # 1/s^2, 1/s: omega_n = 30 rad/s, zeta = 1 (eq. 5.81)
+  pd:                 {kp: [105000, 105000, 680000, 12000, 22000, 22000], kv: [4200, 4200, 27000, 490, 875, 875]}
+  pid:                {kp: [105000, 105000, 680000, 12000, 22000, 22000], kv: [4200, 4200, 27000, 490, 875, 875],
+                       ki: [1050000, 1050000, 6800000, 120000, 220000, 220000],
+                       integral_limit: [0.002, 0.002, 0.002, 0.01, 0.01, 0.01]}   # m*s, rad*s
+  pd_precompensation: {kp: [105000, 105000, 680000, 12000, 22000, 22000], kv: [4200, 4200, 27000, 490, 875, 875]}
+  pd_plus:            {kp: [105000, 105000, 680000, 12000, 22000, 22000], kv: [4200, 4200, 27000, 490, 875, 875]}
+  pd_compensation:    {kp: [105000, 105000, 680000, 12000, 22000, 22000], kv: [4200, 4200, 27000, 490, 875, 875]}
+  computed_torque:    {kp: 2500.0, kv: 100.0}    # 1/s^2, 1/s: omega_n = 50 rad/s, zeta = 1 (eq. 5.81)
   # adaptive: not available, the Hexapod model has no linear parametrization (regressor)
