@@ -190,6 +190,39 @@ def write_plots(out_dir: str, records: dict, pose_names, effort_units, angular_i
         fig.savefig(files[-1], dpi=110)
         plt.close(fig)
 
+        # each angle against time, desired dashed (cf. thesis fig. 5.5)
+        fig, axes = plt.subplots(len(ang), 1, figsize=(8, 2.2 * len(ang)), sharex=True, squeeze=False)
+        for ax, i in zip(axes[:, 0], ang):
+            ax.plot(first.t, 1e3 * first.chi_d[:, i], "k--", lw=1.2, label="desired")
+            for name, r in records.items():
+                ax.plot(r.t, 1e3 * r.chi[:, i], lw=0.8, label=name)
+            ax.set_ylabel(f"{pose_names[i]} [mrad]")
+            ax.grid(True, alpha=0.3)
+        axes[0, 0].legend(fontsize=7, ncol=4)
+        axes[-1, 0].set_xlabel("t [s]")
+        fig.tight_layout()
+        files.append(os.path.join(out_dir, "angles.png"))
+        fig.savefig(files[-1], dpi=110)
+        plt.close(fig)
+
+    if len(lin) >= 3:
+        # spatial path of the end effector (cf. thesis fig. 5.4)
+        i2 = lin[2]
+        fig = plt.figure(figsize=(6, 5.5))
+        ax = fig.add_subplot(projection="3d")
+        ax.plot(1e3 * first.chi_d[:, i0], 1e3 * first.chi_d[:, i1], 1e3 * first.chi_d[:, i2], "k--", lw=1.2,
+                label="desired")
+        for name, r in records.items():
+            ax.plot(1e3 * r.chi[:, i0], 1e3 * r.chi[:, i1], 1e3 * r.chi[:, i2], lw=0.8, label=name)
+        ax.set_xlabel(f"{pose_names[i0]} [mm]")
+        ax.set_ylabel(f"{pose_names[i1]} [mm]")
+        ax.set_zlabel(f"{pose_names[i2]} [mm]")
+        ax.legend(fontsize=7)
+        fig.tight_layout()
+        files.append(os.path.join(out_dir, "path_3d.png"))
+        fig.savefig(files[-1], dpi=110)
+        plt.close(fig)
+
     for name, r in records.items():
         fig, ax = plt.subplots(figsize=(8, 3.5))
         for j in range(r.tau_applied.shape[1]):

@@ -85,7 +85,7 @@ def main(argv=None) -> int:
 
 def _notes(desc, hardware_effects, kw) -> str:
     lines = [f"Plant: minimal joint-space model with friction, RK4 with {kw['substeps']} sub-steps per "
-             f"1 ms period, Coulomb sign(v) smoothed as tanh(v/{kw['coulomb_smoothing']} rad/s)."]
+             f"1 ms period, Coulomb sign(v) smoothed as tanh(v/{kw['coulomb_smoothing']} {desc.model.joint_units[0]}/s)."]
     if hardware_effects and desc.chain is not None:
         a = desc.chain.actuators[0]
         lines.append(f"Hardware effects: {desc.chain.daq.dac_bits}-bit DAC ±{desc.chain.daq.dac_volts} V, "
