@@ -299,7 +299,10 @@ def _dk_solve(q, p, guess, phi):
     total += it
     if code == NO_ASSEMBLY:
         return code, total, res
-    if code == OK and _branch_ok(q, phi, p):
+    warm_ok = code == OK and _branch_ok(q, phi, p)
+    warm = phi.copy()
+    warm_res = res
+    if warm_ok:
         jump = 0.0
         for i in range(3):
             jump = max(jump, abs(phi[i] - guess[i]))
@@ -328,6 +331,10 @@ def _dk_solve(q, p, guess, phi):
             if _branch_ok(q, phi, p):
                 return OK, total, res
             last = WRONG_BRANCH
+    if warm_ok:          # the cold path found nothing: keep the (jumped) warm solution
+        for i in range(3):
+            phi[i] = warm[i]
+        return OK, total, warm_res
     return last, total, res
 
 

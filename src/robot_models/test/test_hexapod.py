@@ -546,6 +546,20 @@ def test_energy_conserved_with_gravity_and_springs_over_2s(free):
     assert worst < 1e-6 * ke0
 
 
+def test_plant_with_friction_converges_as_the_step_shrinks(model):
+    """The smoothed Coulomb friction (tanh(v / 1 mm/s)) is not too stiff for 2 RK4 sub-steps."""
+    qh = model.home()
+    tau = model.joint_space_terms(qh, np.zeros(6))[2] + np.array([12.0, -9.0, 15.0, -11.0, 10.0, -14.0])
+    finals = []
+    for sub in (2, 8):
+        plant = Plant(model, qh, np.zeros(6), coulomb_smoothing=1e-3, substeps=sub)
+        for _ in range(500):
+            plant.step(tau, 1e-3)
+        finals.append(np.concatenate([plant.q, plant.qd]))
+    assert np.max(np.abs(finals[0][:6] - qh)) > 1e-3                 # it moved against friction
+    np.testing.assert_allclose(finals[0], finals[1], atol=1e-9)
+
+
 # ------------------------------------------------- exact-model computed torque
 def test_computed_torque_with_the_exact_model_tracks_the_thesis_trajectory(desc, free):
     traj = make_trajectory(desc.trajectory, 6)
