@@ -738,13 +738,71 @@ def _frob(A):
 
 
 @njit(cache=True)
-def _fill(q, phi, chi_in, have_chi, vel, vel_is_joint, p, out):
+def _s_rows(P, N, T, sc, rF, Tm, S, avec, rvec):
+    """Rows of S = [J_A^{-1}; J_S]: [a^T, ((P_i - r_F) x a)^T T_psi] (module docstring);
+    also returns the vectors a (avec, 9 x 3) and P_i - r_F (rvec) for S_dot."""
+    rxa = np.empty(3)
+    for i in range(3):
+        h = sc[i, 2]
+        kq = 2.0 * h / sc[i, 1]
+        for k in range(3):
+            rvec[i, k] = P[i, k] - rF[k]
+            avec[2 * i, k] = -kq * N[i, k] - _XR[i, k]
+            avec[2 * i + 1, k] = -kq * N[i, k] + _XR[i, k]
+            avec[6 + i, k] = T[i, k] / h
+        for row in (2 * i, 2 * i + 1, 6 + i):
+            _cross(rvec[i], avec[row], rxa)
+            for k in range(3):
+                S[row, k] = avec[row, k]
+            for c in range(3):
+                S[row, 3 + c] = rxa[0] * Tm[0, c] + rxa[1] * Tm[1, c] + rxa[2] * Tm[2, c]
+
+
+@njit(cache=True)
+def _s_dot_rows(N, T, sc, rs, rvec, avec, Tm, Td, w, Sd):
+    """Exact time derivative of the rows of _s_rows (omega = w, T_psi_dot = Td)."""
+    ad = np.empty(3)
+    rd = np.empty(3)
+    t1 = np.empty(3)
+    t2 = np.empty(3)
+    rxa = np.empty(3)
+    for i in range(3):
+        qbar = sc[i, 1]
+        h = sc[i, 2]
+        qbd, hd, phd = rs[i, 0], rs[i, 1], rs[i, 2]
+        kq = 2.0 * h / qbar
+        kqd = 2.0 * hd / qbar - 2.0 * h * qbd / (qbar * qbar)
+        _cross(w, rvec[i], rd)                 # d/dt (P_i - r_F) = omega x (P_i - r_F)
+        for row in (2 * i, 2 * i + 1, 6 + i):
+            for k in range(3):
+                if row == 6 + i:
+                    ad[k] = -phd * N[i, k] / h - hd * T[i, k] / (h * h)
+                else:
+                    ad[k] = -kqd * N[i, k] - kq * phd * T[i, k]
+            _cross(rd, avec[row], t1)
+            _cross(rvec[i], ad, t2)
+            _cross(rvec[i], avec[row], rxa)
+            for k in range(3):
+                Sd[row, k] = ad[k]
+                t1[k] += t2[k]
+            for c in range(3):
+                Sd[row, 3 + c] = (t1[0] * Tm[0, c] + t1[1] * Tm[1, c] + t1[2] * Tm[2, c]
+                                  + rxa[0] * Td[0, c] + rxa[1] * Td[1, c] + rxa[2] * Td[2, c])
+
+
+@njit(cache=True)
+def _fill(q, phi, chi_in, qd_in, chid_in, p, out):
     """Write every term of the state at configuration rho = (q, phi) into ``out``.
 
-    ``chi_in`` is used as the pose when ``have_chi`` (inverse kinematics), else the pose
-    is computed from rho (5.17, 5.20, ZYX angles).  ``vel`` is q_dot (vel_is_joint) or
-    chi_dot.  Returns OK or SINGULAR (then rho, chi and the margins are written and the
-    matrices are zero)."""
+    ``chi_in`` (6,) is used as the pose (inverse kinematics); if it is empty the pose is
+    computed from rho (5.17, 5.20, ZYX angles).  The velocity is ``qd_in`` (6,) if that
+    is not empty, else ``chid_in`` (6,).  (Array sizes rather than bool flags select the
+    variants at run time, so numba compiles one specialization, not one per literal.)
+    Returns OK or SINGULAR (then rho, chi and the margins are written and the matrices
+    are zero)."""
+    have_chi = chi_in.shape[0] == 6
+    vel_is_joint = qd_in.shape[0] == 6
+    vel = qd_in if vel_is_joint else chid_in
     for i in range(out.shape[0]):
         out[i] = 0.0
     LP = p[I_LP]
@@ -790,21 +848,7 @@ def _fill(q, phi, chi_in, have_chi, vel, vel_is_joint, p, out):
     S = mat(out, o, SS, 9, 6)
     avec = np.empty((9, 3))            # the world vector a of each row
     rvec = np.empty((3, 3))            # P_i - r_F
-    rxa = np.empty(3)
-    for i in range(3):
-        h = sc[i, 2]
-        kq = 2.0 * h / sc[i, 1]
-        for k in range(3):
-            rvec[i, k] = P[i, k] - rF[k]
-            avec[2 * i, k] = -kq * N[i, k] - _XR[i, k]
-            avec[2 * i + 1, k] = -kq * N[i, k] + _XR[i, k]
-            avec[6 + i, k] = T[i, k] / h
-        for row in (2 * i, 2 * i + 1, 6 + i):
-            _cross(rvec[i], avec[row], rxa)
-            for k in range(3):
-                S[row, k] = avec[row, k]
-            for c in range(3):
-                S[row, 3 + c] = rxa[0] * Tm[0, c] + rxa[1] * Tm[1, c] + rxa[2] * Tm[2, c]
+    _s_rows(P, N, T, sc, rF, Tm, S, avec, rvec)
     # ---- margins
     mg = o[MARG]
     out[mg] = abs(cm)
@@ -872,38 +916,17 @@ def _fill(q, phi, chi_in, have_chi, vel, vel_is_joint, p, out):
     Td[1, 2] = cl * cm * psid0 - sl * sm * psid1
     Td[2, 2] = -cm * psid1
     Sd = mat(out, o, SD, 9, 6)
-    ad = np.empty(3)
-    rd = np.empty(3)
-    t1 = np.empty(3)
-    t2 = np.empty(3)
-    for i in range(3):
-        qbar = sc[i, 1]
-        h = sc[i, 2]
-        qbd, hd, phd = rs[i, 0], rs[i, 1], rs[i, 2]
-        kq = 2.0 * h / qbar
-        kqd = 2.0 * hd / qbar - 2.0 * h * qbd / (qbar * qbar)
-        _cross(w, rvec[i], rd)                 # d/dt (P_i - r_F) = omega x (P_i - r_F)
-        for row in (2 * i, 2 * i + 1, 6 + i):
-            for k in range(3):
-                if row == 6 + i:
-                    ad[k] = -phd * N[i, k] / h - hd * T[i, k] / (h * h)
-                else:
-                    ad[k] = -kqd * N[i, k] - kq * phd * T[i, k]
-            _cross(rd, avec[row], t1)
-            _cross(rvec[i], ad, t2)
-            _cross(rvec[i], avec[row], rxa)
-            for k in range(3):
-                Sd[row, k] = ad[k]
-                t1[k] += t2[k]
-            for c in range(3):
-                Sd[row, 3 + c] = (t1[0] * Tm[0, c] + t1[1] * Tm[1, c] + t1[2] * Tm[2, c]
-                                  + rxa[0] * Td[0, c] + rxa[1] * Td[1, c] + rxa[2] * Td[2, c])
+    _s_dot_rows(N, T, sc, rs, rvec, avec, Tm, Td, w, Sd)
     # ---- dynamics, projected with S
     M, C, g = _dynamics(rhod, P, N, T, sc, JP, Pd, JPd, rs, p)
     Ms, Cs, gs = project(S, Sd, M, C, g)
-    mat(out, o, MS, 6, 6)[:, :] = Ms
-    mat(out, o, CS, 6, 6)[:, :] = Cs
-    vec(out, o, GS, 6)[:] = gs
+    # element loops, not slice assignment: numba 0.68 builds a formatted shape-mismatch
+    # error for every broadcast setitem, which costs ~10 s of compile time here
+    for r in range(6):
+        out[o[GS] + r] = gs[r]
+        for c in range(6):
+            out[o[MS] + 6 * r + c] = Ms[r, c]
+            out[o[CS] + 6 * r + c] = Cs[r, c]
     return OK
 
 
@@ -921,7 +944,7 @@ def state_kernel(q, qd, aux, out):
         return code
     for i in range(3):
         guess[i] = phi[i]
-    return _fill(q, phi, q, False, qd, True, aux, out)
+    return _fill(q, phi, np.empty(0), qd, np.empty(0), aux, out)
 
 
 @njit(cache=True)
@@ -935,7 +958,9 @@ def pose_kernel(chi, chid, aux, out):
         for i in range(out.shape[0]):
             out[i] = 0.0
         return code
-    return _fill(rho[:6], rho[6:], chi, True, chid, False, aux, out)
+    q = rho[:6].copy()          # contiguous copies: the same _fill specialization as state_kernel
+    phi = rho[6:].copy()
+    return _fill(q, phi, chi, np.empty(0), chid, aux, out)
 
 
 @njit(cache=True)
@@ -1382,7 +1407,9 @@ class Hexapod(RobotModel):
         rho = as_vector(rho, 9, "rho")
         vel = as_vector(vel, 6, "q_dot" if vel_is_joint else "chi_dot")
         buf = np.empty(self.layout[-1])
-        code = _fill(rho[:6].copy(), rho[6:].copy(), rho[:6].copy(), False, vel, vel_is_joint, self._aux, buf)
+        none = np.empty(0)
+        code = _fill(rho[:6].copy(), rho[6:].copy(), none, vel if vel_is_joint else none,
+                     none if vel_is_joint else vel, self._aux, buf)
         return PoseState(code, self.reason_for(code, buf), buf, self.layout_tuple, 6, 9, self.margin_names)
 
     # ------------------------------------------------ non-minimal model

@@ -622,8 +622,8 @@ def test_euler_mu_near_90_degrees(model, z0):
     # the singular case itself, on a configuration built with mu = 90 deg
     rho = np.concatenate([model.home(), model.home_phi])
     buf = np.empty(model.layout[-1])
-    code = hx._fill(rho[:6], rho[6:], np.array([0, 0, z0, 0, math.pi / 2, 0]), True, np.zeros(6), False,
-                    model._aux, buf)
+    code = hx._fill(rho[:6].copy(), rho[6:].copy(), np.array([0, 0, z0, 0, math.pi / 2, 0]), np.empty(0),
+                    np.zeros(6), model._aux, buf)
     assert code == hx.SINGULAR and "singular" in model.reason_for(code, buf)
     marg = dict(zip(model.margin_names, buf[model.layout[13]:model.layout[14]]))
     assert marg["cos_mu"] < 1e-15 and marg["inv_cond_JA"] < 1e-7     # T_psi singular -> J_A^{-1} singular
