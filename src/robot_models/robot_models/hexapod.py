@@ -964,6 +964,19 @@ def pose_kernel(chi, chid, aux, out):
 
 
 @njit(cache=True)
+def terms_kernel(rho, chi, vel, vel_is_joint, aux, out):
+    """State at a known configuration rho and pose chi (layout contract; no solve)."""
+    if not (_finite(rho) and _finite(chi) and _finite(vel)):
+        return BAD_INPUT
+    none = np.empty(0)
+    q = rho[:6].copy()
+    phi = rho[6:].copy()
+    if vel_is_joint:
+        return _fill(q, phi, chi, vel, none, aux, out)
+    return _fill(q, phi, chi, none, vel, aux, out)
+
+
+@njit(cache=True)
 def accel_kernel(q, qd, tau, sim_aux):
     """Forward dynamics of the joint-space model with friction: (code, q_ddot).
 
@@ -1174,6 +1187,7 @@ class Hexapod(RobotModel):
     margin_names = MARGIN_NAMES
     reasons = _REASONS
     state_kernel = staticmethod(state_kernel)
+    terms_kernel = staticmethod(terms_kernel)
     pose_kernel = staticmethod(pose_kernel)
     accel_kernel = staticmethod(accel_kernel)
     regressor_kernel = None
@@ -1397,20 +1411,16 @@ class Hexapod(RobotModel):
         return P, N, T, sc, JP
 
     def state_from_joints(self, q, qd, guess=None) -> PoseState:
-        """PoseState from measured joints; ``guess`` (phi, 3) overrides the warm start."""
-        if guess is not None:
-            self._aux[I_GUESS:I_GUESS + 3] = as_vector(guess, 3, "guess")
-        return super().state_from_joints(q, qd)
+        """PoseState from measured joints.
 
-    def state_at(self, rho, vel, vel_is_joint: bool = True) -> PoseState:
-        """PoseState at configuration rho (must satisfy the constraints; no solve)."""
-        rho = as_vector(rho, 9, "rho")
-        vel = as_vector(vel, 6, "q_dot" if vel_is_joint else "chi_dot")
-        buf = np.empty(self.layout[-1])
-        none = np.empty(0)
-        code = _fill(rho[:6].copy(), rho[6:].copy(), none, vel if vel_is_joint else none,
-                     none if vel_is_joint else vel, self._aux, buf)
-        return PoseState(code, self.reason_for(code, buf), buf, self.layout_tuple, 6, 9, self.margin_names)
+        ``guess`` - the previous configuration rho (9,) or just its phi (3,) - replaces
+        the warm start of the Newton-Raphson direct kinematics (which otherwise starts
+        from the previous solution of this model object)."""
+        if guess is not None:
+            g = np.asarray(guess, dtype=float)
+            g = g[6:] if g.shape == (9,) else g
+            self._aux[I_GUESS:I_GUESS + 3] = as_vector(g, 3, "guess")
+        return super().state_from_joints(q, qd)
 
     # ------------------------------------------------ non-minimal model
     def constraint(self, rho) -> np.ndarray:

@@ -1,0 +1,17 @@
+# ROS 2 parameters of the five-bar stack (ros2 launch fivebar_control sim.launch.py).
+# The robot itself (geometry, inertia, friction, actuators, gains of every law, the
+# thesis trajectory) is described once in robot_models/robots/fivebar.yaml; these are
+# only the nodes' settings.  Any gain can be overridden here, e.g. gains.kp: [600., 600.].
+/**:
+  ros__parameters:
+    robot: fivebar
+    mode: realtime              # realtime | lockstep (sim backend only)
+
+/fivebar/controller:
+  ros__parameters:
+    controller: computed_torque # pd pid pd_precompensation pd_plus pd_compensation computed_torque adaptive
+    apply_effort_limit: true
+
+/fivebar/trajectory:
+  ros__parameters:
+    max_start_error: 0.005      # m
