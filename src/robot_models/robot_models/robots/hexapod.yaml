@@ -75,7 +75,7 @@ signal_processing:
   velocity_filter_hz: 50.0  # ASSUMPTION: backward difference + 1st-order low-pass
 
 simulation:
-  substeps: 2               # RK4 sub-steps per 1 ms control period
+  substeps: 1               # RK4 sub-steps per 1 ms period: 1, 2 and 4 give the same RMS to 6 digits
   coulomb_smoothing: 0.001  # m/s: sign(v) -> tanh(v / 0.001) in the simulated plant only
   initial_q: [0.1765, 0.1765, 0.1765, 0.1765, 0.1765, 0.1765]
 
