@@ -57,7 +57,11 @@ def run(node_factory, args=None) -> int:
         executor.add_node(node)
         # a node may end the run itself (e.g. a fixed duration) by completing this future
         node.stop_future = stop
-        executor.spin_until_future_complete(stop)
+        # Spin in slices: while the main thread is inside the C++ EventsExecutor, Python
+        # signal handlers do not run (measured: SIGINT is never seen), so return to the
+        # interpreter every 0.1 s to let _on_signal complete the future.
+        while not stop.done():
+            executor.spin_until_future_complete(stop, timeout_sec=0.1)
     except NodeConfigError as exc:
         print(f"[{getattr(node_factory, '__name__', 'node')}] configuration error: {exc}", file=sys.stderr)
         exit_code = 2
