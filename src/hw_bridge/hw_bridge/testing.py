@@ -1,0 +1,115 @@
+"""Stand-ins for robots whose model is not in this branch (tests and benchmarks).
+
+The production device always takes the robot's model from
+``robot_models.description.load_description``; these exist so that the n-axis
+paths (6 axes: two command frames, three feedback frames) are exercised before a
+6-axis model lands.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from robot_models.signal_chain import ActuatorSpec, DaqSpec, SignalChain
+from robot_models.simulation import PlantError
+
+from . import protocol as P
+
+
+def hexapod_like_chain(n: int = 6) -> SignalChain:
+    """n prismatic axes with lead screws, roughly Hexapod-sized (not the real data).
+
+    5 mm lead (transmission 2 pi / 0.005 rad/m), 2048-line encoders (x4), 0.05 N*m/A
+    motors, 1 A/V amplifiers (10 A peak, 5 A continuous), 250 N software limit."""
+    specs = [ActuatorSpec(joint=f"q{i + 1}", kind="prismatic", encoder_counts_per_rev=8192,
+                          encoder_sign=1 if i % 2 == 0 else -1, transmission=2 * math.pi / 0.005,
+                          torque_constant=0.05, amplifier_gain=1.0, peak_current=10.0,
+                          continuous_current=5.0, effort_limit=250.0) for i in range(n)]
+    return SignalChain(specs, DaqSpec())
+
+
+class DecoupledAxesPlant:
+    """n independent axes ``m q'' + b q' = effort``, advanced exactly under constant effort.
+
+    Same interface as :class:`robot_models.simulation.Plant` (``q``, ``qd``,
+    ``step(effort, dt)``); ``limits`` (lower, upper) make ``step`` raise
+    :class:`PlantError` when an axis leaves them (a mechanism hitting its stops).
+    """
+
+    def __init__(self, mass, damping, q0, limits=None):
+        self.mass = np.asarray(mass, dtype=float)
+        self.damping = np.asarray(damping, dtype=float)
+        if np.any(self.mass <= 0) or np.any(self.damping <= 0):
+            raise ValueError("mass and damping must be > 0")
+        self.q = np.array(q0, dtype=float)
+        self.qd = np.zeros_like(self.q)
+        self.limits = limits
+
+    def step(self, effort, dt: float) -> None:
+        f = np.asarray(effort, dtype=float)
+        a = self.damping / self.mass
+        e = np.exp(-a * dt)
+        v_inf = f / self.damping
+        q = self.q + v_inf * dt + (self.qd - v_inf) * (1.0 - e) / a
+        qd = v_inf + (self.qd - v_inf) * e
+        if self.limits is not None and (np.any(q < self.limits[0]) or np.any(q > self.limits[1])):
+            raise PlantError(f"stand-in plant left its limits at q = {q.tolist()}")
+        self.q, self.qd = q, qd
+
+
+class FakeClock:
+    """Monotonic nanoseconds under the test's control (for BridgeCore.cycle)."""
+
+    def __init__(self, t0: int = 10_000_000_000):
+        self.ns = t0
+
+    def __call__(self) -> int:
+        return self.ns
+
+    def advance(self, seconds: float) -> int:
+        self.ns += int(round(seconds * 1e9))
+        return self.ns
+
+
+def drain(transport, timeout=0.0):
+    """All frames a sniffer transport has received so far."""
+    out = []
+    while True:
+        m = transport.recv(timeout)
+        if m is None:
+            return out
+        out.append(m)
+        timeout = 0.0
+
+
+def command_sets(frames, n, fd=False):
+    """Decode the command sets (DAC codes per axis) in a list of frames, in order."""
+    layout = P.AxisLayout(n, fd)
+    sets, pending = [], {}
+    for m in frames:
+        g = layout.command_index.get(m.arbitration_id)
+        if g is None:
+            continue
+        seq, codes = layout.decode_command(g, m.data)
+        pending[g] = codes
+        if len(pending) == len(layout.commands):
+            full = [0] * n
+            for gi, vals in pending.items():
+                for a, c in zip(layout.commands[gi].axes, vals):
+                    full[a] = c
+            sets.append((seq, full))
+            pending = {}
+    return sets
+
+
+def six_axis_device(transport, **kwargs):
+    """An emulated DAQ driving the 6-axis stand-in: (device, chain, home)."""
+    from .device import EmulatedDevice
+
+    chain = hexapod_like_chain(6)
+    home = np.full(6, 0.18)
+    plant = DecoupledAxesPlant(mass=np.full(6, 2.0), damping=np.full(6, 40.0), q0=home)
+    return EmulatedDevice(chain, plant, home, transport, **kwargs), chain, home
+
+

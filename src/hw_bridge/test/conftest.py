@@ -1,0 +1,70 @@
+"""Fixtures of the hw_bridge tests: robots, virtual CAN channels, bridge/DAQ pairs.
+
+Every test gets its own virtual channel (python-can's virtual interface is
+in-process: channels are a module-level dict), so tests never see each other's
+frames.
+"""
+from __future__ import annotations
+
+import itertools
+import os
+
+import pytest
+
+from robot_models.description import load_description
+
+from hw_bridge.bridge import BridgeConfig, BridgeCore
+from hw_bridge.device import device_from_description
+from hw_bridge.testing import six_axis_device
+from hw_bridge.transport import open_bus
+
+_channels = itertools.count()
+
+
+@pytest.fixture(scope="session")
+def fivebar():
+    return load_description("fivebar")
+
+
+@pytest.fixture
+def channel():
+    return f"test-{os.getpid()}-{next(_channels)}"
+
+
+@pytest.fixture
+def make_pair(channel, fivebar):
+    """Factory: (core, device, sniffer) on one virtual channel; all shut down afterwards.
+
+    ``robot='fivebar'`` uses the real description (Plant with friction); ``robot=6``
+    the 6-axis stand-in.  Keyword arguments go to BridgeConfig (``device_kw`` to the
+    device); ``start=False`` leaves starting to the test."""
+    made = []
+
+    def factory(robot="fivebar", start=True, run_loop=True, clock_ns=None, on_sample=None,
+                device_kw=None, stamp0_ns=0, **cfg_kw):
+        device_kw = dict(device_kw or {})
+        fd = cfg_kw.get("fd", False)
+        dev_bus = open_bus("virtual", channel, fd=fd)
+        if robot == "fivebar":
+            dev = device_from_description(fivebar, dev_bus, fd=fd, **device_kw)
+            chain, home, names = fivebar.chain, fivebar.model.home(), fivebar.model.joint_names
+            cfg_kw.setdefault("velocity_filter_hz", fivebar.velocity_filter_hz)
+        else:
+            dev, chain, home = six_axis_device(dev_bus, fd=fd, **device_kw)
+            names = tuple(f"q{i + 1}" for i in range(6))
+        cfg = BridgeConfig(chain=chain, home=home, joint_names=names, **cfg_kw)
+        sniffer = open_bus("virtual", channel, fd=fd)
+        bus = open_bus("virtual", channel, fd=fd)
+        kwargs = {} if clock_ns is None else {"clock_ns": clock_ns}
+        core = BridgeCore(cfg, bus, on_sample=on_sample, stamp0_ns=stamp0_ns, **kwargs)
+        dev.start()
+        made.append((core, dev, sniffer))
+        if start:
+            core.start(run_loop=run_loop)
+        return core, dev, sniffer
+
+    yield factory
+    for core, dev, sniffer in made:
+        core.shutdown()
+        dev.stop()
+        sniffer.shutdown()
