@@ -1,0 +1,857 @@
+"""The bridge between the control stack and the DAQ, without ROS (docs/PROTOCOL.md).
+
+:class:`BridgeCore` owns the sample clock and the CAN side of the bridge:
+
+* the state machine ``disabled / enabled / timeout / estop / fault`` and what each
+  state sends (only ``enabled`` sends non-zero DAC words);
+* command checking: wrong length and NaN/Inf are rejected, stamps are checked
+  (stale, from the future, duplicates; lockstep: exactly ``t_k``), efforts beyond
+  ``effort_limit`` are saturated, efforts pushing a joint further beyond its limit
+  are zeroed - each counted;
+* the feedback path: encoder counts (minus the calibration offset, across the 2^24
+  wrap) -> joint position -> filtered-difference velocity, with the arithmetic of
+  :mod:`robot_models.signal_chain`;
+* the loop, on its own thread: ``realtime`` against absolute deadlines, or
+  ``lockstep`` paced by the arrival of the command of each sample;
+* statistics for diagnostics (loop period and work percentiles, command age,
+  every counter).
+
+Per sample ``k`` it sends SYNC(k), waits for the feedback frames of ``k``, decodes
+them and hands a :class:`Sample` (stamp ``t_k = stamp0 + k dt``) to ``on_sample``
+(the ROS node publishes it).  Commands go out on arrival (:meth:`submit`, from any
+thread); before each SYNC the bridge re-sends the held command (or zeros) if no
+command set went out during the period, so the DAQ's watchdog sees one command set
+per period.  Nothing here raises on bad input from the bus or the network: it is
+counted, and bus problems put the bridge in ``fault``.
+"""
+from __future__ import annotations
+
+import ctypes
+import logging
+import math
+import os
+import threading
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from robot_models.signal_chain import SignalChain, EncoderDecoder, VelocityEstimator
+
+from . import protocol as P
+from .protocol import AxisLayout, ProtocolError
+from .transport import Transport, TransportError
+
+LOG = logging.getLogger("hw_bridge.bridge")
+
+DISABLED = P.BRIDGE_STATES["disabled"]
+ENABLED = P.BRIDGE_STATES["enabled"]
+TIMEOUT = P.BRIDGE_STATES["timeout"]
+ESTOP = P.BRIDGE_STATES["estop"]
+FAULT = P.BRIDGE_STATES["fault"]
+STATE_NAMES = P.BRIDGE_STATE_NAMES
+
+#: samples after an enable before a DAQ state other than ``enabled`` is a fault
+ENABLE_GRACE_SAMPLES = 3
+#: a gap of more missing samples than this resets the velocity filter
+MAX_INTERPOLATED_GAP = 50
+
+REJECT_REASONS = ("length", "nonfinite", "layout", "stamp", "stale", "future", "duplicate", "not_running")
+
+
+class BridgeConfigError(ValueError):
+    """An invalid bridge setting; the message names it."""
+
+
+@dataclass
+class BridgeConfig:
+    """Everything the core needs; the node fills it from its parameters.
+
+    ``chain`` is the bridge's *calibrated* chain (counts per rev, gains, limits as
+    configured); ``home`` the joint position where the counters read
+    ``encoder_offset`` (counts).  Times in s.
+    """
+
+    chain: SignalChain
+    home: np.ndarray
+    joint_names: tuple
+    dt: float = 1e-3
+    lockstep: bool = False
+    fd: bool = False
+    velocity_filter_hz: float = 0.0
+    joint_limits: tuple | None = None
+    encoder_offset: np.ndarray | None = None
+    command_timeout: float = 0.02
+    lockstep_timeout: float = 1.0
+    timeout_latch: bool = False
+    feedback_loss_limit: int = 10
+    ignore_unknown_ids: bool = False
+    auto_enable: bool = False
+    startup_timeout: float = 1.0
+    heartbeat_period: float = 0.1
+    feedback_timeout: float | None = None      # realtime: after the deadline; default 0.8 dt
+    realtime_priority: int = 0
+    stats_window: int = 4096
+
+    def validate(self) -> None:
+        n = self.chain.n
+        if len(self.joint_names) != n:
+            raise BridgeConfigError(f"joint_names: {len(self.joint_names)} names for {n} axes")
+        self.home = np.asarray(self.home, dtype=float)
+        if self.home.shape != (n,) or not np.all(np.isfinite(self.home)):
+            raise BridgeConfigError(f"calibration.home: expected {n} finite values")
+        off = np.zeros(n, dtype=np.int64) if self.encoder_offset is None else np.asarray(self.encoder_offset)
+        if off.shape != (n,) or np.any(off < 0) or np.any(off >= self.chain.mod):
+            raise BridgeConfigError(f"calibration.encoder_offset: expected {n} counts in [0, 2^{self.chain.daq.encoder_bits})")
+        self.encoder_offset = off.astype(np.int64)
+        for name, lo, hi in (("dt", 1e-4, 0.06), ("command_timeout", 1e-4, 60.0),
+                             ("lockstep_timeout", 1e-3, 3600.0), ("startup_timeout", 0.0, 60.0)):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and lo <= v <= hi):
+                raise BridgeConfigError(f"{name}: must be in [{lo}, {hi}], got {v!r}")
+        if self.command_timeout < self.dt:
+            raise BridgeConfigError(f"command_timeout: {self.command_timeout} s is shorter than one period ({self.dt} s)")
+        if not (isinstance(self.feedback_loss_limit, int) and self.feedback_loss_limit >= 1):
+            raise BridgeConfigError("feedback_loss_limit: must be an integer >= 1")
+        if self.joint_limits is not None:
+            lo, hi = (np.asarray(a, dtype=float) for a in self.joint_limits)
+            if lo.shape != (n,) or hi.shape != (n,) or np.any(lo >= hi):
+                raise BridgeConfigError(f"joint_limits: expected {n} lower < upper pairs")
+            self.joint_limits = (lo, hi)
+        if self.chain.daq.dac_bits > P.dac_word_bits():
+            raise BridgeConfigError(f"daq.dac_bits = {self.chain.daq.dac_bits}: the protocol's DAC words "
+                                    f"have {P.dac_word_bits()} bits")
+        if self.chain.daq.encoder_bits != P.counter_bits():
+            raise BridgeConfigError(f"daq.encoder_bits = {self.chain.daq.encoder_bits}: the protocol "
+                                    f"carries {P.counter_bits()}-bit counters")
+        try:
+            AxisLayout(n, self.fd)
+        except ProtocolError as exc:
+            raise BridgeConfigError(f"can.fd: {exc}") from None
+
+
+@dataclass
+class Sample:
+    """One published sample: ``stamp_ns = t_k``; arrays (n,), SI units.
+
+    ``effort``: what the amplifiers applied over the previous period (the bridge's
+    model of them from the DAC words it sent; 0 when the DAQ was not enabled)."""
+
+    k: int
+    stamp_ns: int
+    position: np.ndarray
+    velocity: np.ndarray
+    effort: np.ndarray
+    device_state: int
+    current_limited: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+
+
+class RingStats:
+    """Recent values (a ring of ``size``) for percentiles, plus the all-time maximum."""
+
+    def __init__(self, size: int):
+        self.buf = np.zeros(int(size))
+        self.count = 0
+        self.max_all = 0.0
+
+    def add(self, x: float) -> None:
+        self.buf[self.count % self.buf.shape[0]] = x
+        self.count += 1
+        if x > self.max_all:
+            self.max_all = x
+
+    def values(self) -> np.ndarray:
+        return self.buf[:min(self.count, self.buf.shape[0])].copy()
+
+    def summary(self) -> dict:
+        v = self.values()
+        if v.size == 0:
+            return {"p50": 0.0, "p99": 0.0, "max": 0.0, "max_all": 0.0, "count": 0}
+        return {"p50": float(np.percentile(v, 50)), "p99": float(np.percentile(v, 99)),
+                "max": float(v.max()), "max_all": float(self.max_all), "count": int(self.count)}
+
+
+def _reduce_timer_slack() -> bool:
+    """Linux: 1 ns timer slack for the calling thread (sleep overshoot 50 -> ~10 us)."""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        return libc.prctl(29, 1, 0, 0, 0) == 0          # PR_SET_TIMERSLACK
+    except (OSError, AttributeError):
+        return False
+
+
+def classify_rejection(reason: str) -> str:
+    """Counter name for a decoder's rejection reason (pose_control.messages)."""
+    r = reason.lower()
+    if "length" in r:
+        return "length"
+    if "nan" in r or "inf" in r:
+        return "nonfinite"
+    if "data_offset" in r or "layout" in r:
+        return "layout"
+    if "stamp" in r:
+        return "stamp"
+    return "layout"
+
+
+class BridgeCore:
+    """The CAN side of the bridge (see the module docstring).
+
+    ``on_sample(sample)`` is called from the loop thread for every sample whose
+    feedback arrived.  ``clock_ns`` is monotonic nanoseconds; ``stamp0_ns`` is
+    ``t_start`` (the ROS time at start in realtime, 0 in lockstep).
+    """
+
+    def __init__(self, config: BridgeConfig, transport: Transport, on_sample=None,
+                 clock_ns=time.monotonic_ns, stamp0_ns: int = 0, on_event=None):
+        config.validate()
+        self.cfg = config
+        self.transport = transport
+        self.chain = config.chain
+        self.n = config.chain.n
+        self.layout = AxisLayout(self.n, config.fd)
+        self.on_sample = on_sample
+        self.on_event = on_event          # on_event(level, text): state changes, for logging
+        self._clock = clock_ns
+        self.stamp0_ns = int(stamp0_ns)
+        self.dt_ns = int(round(config.dt * 1e9))
+        self.period_us = int(round(config.dt * 1e6))
+        self._timeout_ns = int(round(config.command_timeout * 1e9))
+        fb = config.feedback_timeout if config.feedback_timeout is not None else 0.8 * config.dt
+        self._fb_timeout_ns = int(round(fb * 1e9))
+        self._lock = threading.RLock()
+        self._cmd_event = threading.Event()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._running = False
+        self._shut = False
+        # state
+        self.state = DISABLED
+        self.reason = "not started"
+        self._k = -1                      # sample being served (last SYNC sent)
+        self._k_last_published = None
+        self._accept_from_k = 0
+        self._enable_k = 0
+        self._enable_mono = clock_ns()
+        self._mono0: int | None = None
+        self._held_effort: np.ndarray | None = None
+        self._held_seq = 0
+        self._last_cmd_stamp: int | None = None
+        self._last_cmd_mono: int | None = None
+        self._out_codes = np.zeros(self.n, dtype=np.int64)
+        self._applied_codes = np.zeros(self.n, dtype=np.int64)
+        self._sent_since_tick = False
+        self._cmd_for_k = False
+        self._first_command_seen = False
+        self._published_mono = 0
+        self._beyond = np.zeros(self.n, dtype=np.int64)
+        self._last_q = None
+        self._last_hb = -math.inf
+        self._hb_counter = 0
+        self._consecutive_missing = 0
+        # feedback path
+        self.decoder = EncoderDecoder(self.chain, config.home)
+        self.velocity = VelocityEstimator(self.n, config.dt, config.velocity_filter_hz)
+        # DAQ as reported
+        self.device_state: int | None = None
+        self.device_status: dict = {}
+        self.device_seen = threading.Event()
+        self.last_device_error = ""
+        # statistics
+        w = config.stats_window
+        self.period_stats = RingStats(w)
+        self.work_stats = RingStats(w)
+        self.age_stats = RingStats(w)
+        self.c = {k: 0 for k in (
+            "samples", "feedback_missing", "stale_feedback", "missed_deadlines", "skipped_samples",
+            "commands_received", "commands_applied", "commands_rejected", "commands_saturated",
+            "commands_ignored_state", "lockstep_ignored", "lockstep_timeouts", "timeouts", "resumes",
+            "limit_clamps", "estops", "faults", "malformed_frames", "unknown_frames", "bus_errors",
+            "device_errors", "current_limited_samples", "command_sets_sent", "internal_errors")}
+        self.rejected = {k: 0 for k in REJECT_REASONS}
+        self._t_started = None
+        self._auto_enable_pending = False
+        # load the compiled chain kernels now rather than in the first sample
+        self.chain.command_effort(np.zeros(self.n))
+        self.chain.dac_to_effort(np.zeros(self.n, dtype=np.int64))
+        EncoderDecoder(self.chain, config.home).update(np.zeros(self.n, dtype=np.int64))
+        warm = VelocityEstimator(self.n, config.dt, config.velocity_filter_hz)
+        warm.update(np.zeros(self.n))
+        warm.update(np.zeros(self.n))
+
+    # ================================================================ public API
+    def start(self, run_loop: bool = True) -> None:
+        """Handshake with the DAQ and start the loop thread (once).
+
+        ``run_loop=False`` (tests): no thread; drive realtime samples with :meth:`cycle`."""
+        with self._lock:
+            if self._running or self._shut:
+                return
+            self._running = True
+            self._set_state(DISABLED, "starting")
+            self._send(P.CONTROL.frame([0, int(self.cfg.lockstep), int(self.cfg.fd), self.n, self.period_us]))
+        # the DAQ answers CONTROL with DEVICE_STATUS
+        deadline = self._clock() + int(self.cfg.startup_timeout * 1e9)
+        while not self.device_seen.is_set() and self._clock() < deadline and self.state != FAULT:
+            self._drain(timeout=0.01)
+        with self._lock:
+            if self.state != FAULT:
+                if not self.device_seen.is_set():
+                    self._fault(f"no DEVICE_STATUS from the DAQ within {self.cfg.startup_timeout} s "
+                                f"on {self.transport.name}")
+                elif self.state == DISABLED:
+                    self.reason = "disabled: call the enable service"
+                    # enabled by the loop thread at its first tick, so that the DAQ's
+                    # watchdog starts when command sets are already flowing
+                    self._auto_enable_pending = bool(self.cfg.auto_enable)
+        self._t_started = time.monotonic()
+        self._mono0 = self._clock()
+        if not run_loop:
+            return
+        target = self._run_lockstep if self.cfg.lockstep else self._run_realtime
+        self._thread = threading.Thread(target=self._guarded, args=(target,), name="hw_bridge_loop", daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        """Stop the loop thread (the bus stays open)."""
+        self._stop.set()
+        self._cmd_event.set()
+        t = self._thread
+        if t is not None and t is not threading.current_thread():
+            t.join(timeout=3.0)
+        self._thread = None
+
+    def shutdown(self) -> None:
+        """Stop the loop, send zero output and a disable, shut the bus down; safe twice."""
+        with self._lock:
+            if self._shut:
+                return
+            self._shut = True
+        self.stop()
+        with self._lock:
+            self._held_effort = None
+            self._send_set(np.zeros(self.n, dtype=np.int64), self._held_seq, fault_on_error=False)
+            self._send(P.CONTROL.frame([0, int(self.cfg.lockstep), int(self.cfg.fd), self.n, self.period_us]),
+                       fault_on_error=False)
+            self.state = DISABLED
+            self.reason = "shut down"
+            self._running = False
+        self.transport.shutdown()
+
+    def submit(self, stamp_ns: int, effort) -> str:
+        """A command computed from the sample stamped ``stamp_ns``; '' when applied,
+        else why not (the caller logs it, throttled).  Thread-safe; sends on arrival."""
+        now = self._clock()
+        with self._lock:
+            self.c["commands_received"] += 1
+            if not self._running or self._mono0 is None:
+                return self._reject("not_running", "bridge not running")
+            e = np.asarray(effort, dtype=float)
+            if e.shape != (self.n,):
+                return self._reject("length", f"expected {self.n} efforts, got shape {e.shape}")
+            if not np.all(np.isfinite(e)):
+                return self._reject("nonfinite", "effort contains NaN or Inf")
+            stamp_ns = int(stamp_ns)
+            j = self._sample_index(stamp_ns)
+            if self.cfg.lockstep:
+                if self._cmd_for_k or stamp_ns != self._stamp(self._k):
+                    self.c["lockstep_ignored"] += 1
+                    return (f"lockstep: ignored command stamped {stamp_ns} ns, waiting for sample "
+                            f"{self._k} ({self._stamp(self._k)} ns)")
+                self._cmd_for_k = True
+                self._first_command_seen = True
+                self.age_stats.add((now - self._published_mono) / 1e3)
+            else:
+                now_stamp = self.stamp0_ns + (now - self._mono0)
+                age = now_stamp - stamp_ns
+                if j > self._k:
+                    return self._reject("future", f"stamp {stamp_ns} ns is later than the last sample")
+                if age > self._timeout_ns:
+                    return self._reject("stale", f"command is {age / 1e6:.1f} ms old "
+                                                 f"(command_timeout {self.cfg.command_timeout} s)")
+                if self._last_cmd_stamp is not None and stamp_ns <= self._last_cmd_stamp:
+                    return self._reject("duplicate", "stamp not newer than the previous command")
+            if self.state not in (ENABLED, TIMEOUT) or j < self._accept_from_k:
+                self.c["commands_ignored_state"] += 1
+                if self.cfg.lockstep:
+                    self._cmd_event.set()
+                return f"not applied: bridge is {STATE_NAMES[self.state]}" + (
+                    "" if self.state != ENABLED else " (command stamped before the enable)")
+            if self.state == TIMEOUT:
+                if self.cfg.timeout_latch:
+                    self.c["commands_ignored_state"] += 1
+                    if self.cfg.lockstep:
+                        self._cmd_event.set()
+                    return "timeout is latched (timeout_latch): call the enable service"
+                self._set_state(ENABLED, "enabled: commands resumed after a timeout")
+                self.c["resumes"] += 1
+            e = self._clamp_limits(e)
+            codes, flags = self.chain.command_effort(e)
+            if flags.any():
+                self.c["commands_saturated"] += 1
+            self._held_effort = np.clip(e, -self.chain.effort_limit, self.chain.effort_limit)
+            self._held_seq = j & 0xFF
+            self._last_cmd_stamp = stamp_ns
+            self._last_cmd_mono = now
+            if not self.cfg.lockstep:
+                self.age_stats.add((self.stamp0_ns + (now - self._mono0) - stamp_ns) / 1e3)
+            ok = self._send_set(codes, self._held_seq)
+            if ok:
+                self.c["commands_applied"] += 1
+            if self.cfg.lockstep:
+                self._cmd_event.set()
+            return "" if ok else "CAN send failed"
+
+    def reject(self, reason: str) -> None:
+        """Count a command the node could not decode (wrong length, NaN, bad stamp)."""
+        with self._lock:
+            self.c["commands_received"] += 1
+            self._reject(classify_rejection(reason), reason)
+
+    def enable(self) -> tuple[bool, str]:
+        """Leave disabled/timeout/estop/fault; commands stamped before this call are ignored."""
+        with self._lock:
+            if not self._running:
+                return False, "bridge not running"
+            if self.state == ENABLED:
+                return True, "already enabled"
+            was = STATE_NAMES[self.state]
+            ok = self._enable_locked()
+            return ok, (f"enabled (was {was})" if ok else f"enable failed: {self.reason}")
+
+    def estop(self) -> tuple[bool, str]:
+        """Latch zero output until :meth:`enable`."""
+        with self._lock:
+            self.c["estops"] += 1
+            self._held_effort = None
+            self._send(P.ESTOP.frame([P.ESTOP_SOURCES["operator"]]), fault_on_error=False)
+            self._zero_output()
+            if self.state != ESTOP:
+                self._set_state(ESTOP, "estop: zero output latched until enable", level=logging.WARNING)
+            return True, "e-stop latched: zero output until enable"
+
+    @property
+    def state_name(self) -> str:
+        return STATE_NAMES[self.state]
+
+    @property
+    def k(self) -> int:
+        return self._k
+
+    def stamp_of(self, k: int) -> int:
+        return self._stamp(k)
+
+    def snapshot(self) -> dict:
+        """Counters and statistics for diagnostics (a consistent copy)."""
+        with self._lock:
+            elapsed = max(1e-9, time.monotonic() - self.transport.opened_at)
+            out = {"state": self.state_name, "reason": self.reason, "sample": self._k,
+                   "counters": dict(self.c), "rejected": dict(self.rejected),
+                   "loop_period_us": self.period_stats.summary(), "loop_work_us": self.work_stats.summary(),
+                   "command_age_us": self.age_stats.summary(),
+                   "last_command_age_ms": (None if self._last_cmd_mono is None
+                                           else (self._clock() - self._last_cmd_mono) / 1e6),
+                   "can": dict(self.transport.counters(), bus_load=self.transport.busy_time / elapsed,
+                               bus_state=self.transport.state, interface=self.transport.name,
+                               layout="fd" if self.cfg.fd else "classic"),
+                   "device": dict(self.device_status,
+                                  state=P.DEVICE_STATE_NAMES.get(self.device_state, "unknown"),
+                                  last_error=self.last_device_error),
+                   "mode": "lockstep" if self.cfg.lockstep else "realtime"}
+        return out
+
+    # ================================================================ internals
+    def _stamp(self, k: int) -> int:
+        return self.stamp0_ns + k * self.dt_ns
+
+    def _sample_index(self, stamp_ns: int) -> int:
+        return (stamp_ns - self.stamp0_ns + self.dt_ns // 2) // self.dt_ns
+
+    def _event(self, level, text):
+        LOG.log(level, text)
+        if self.on_event is not None:
+            try:
+                self.on_event(level, text)
+            except Exception:  # noqa: BLE001 - logging must not break the loop
+                pass
+
+    def _set_state(self, state, reason, level=logging.INFO):
+        changed = state != self.state
+        self.state = state
+        self.reason = reason
+        if changed:
+            self._event(level, f"state {STATE_NAMES[state]}: {reason}")
+
+    def _reject(self, kind: str, text: str) -> str:
+        self.c["commands_rejected"] += 1
+        self.rejected[kind] = self.rejected.get(kind, 0) + 1
+        return f"rejected ({kind}): {text}"
+
+    def _clamp_limits(self, e: np.ndarray) -> np.ndarray:
+        b = self._beyond
+        if not b.any():
+            return e
+        outward = ((b > 0) & (e > 0)) | ((b < 0) & (e < 0))
+        if outward.any():
+            self.c["limit_clamps"] += 1
+            e = np.where(outward, 0.0, e)
+        return e
+
+    def _send(self, msg, fault_on_error: bool = True) -> bool:
+        try:
+            self.transport.send(msg)
+            return True
+        except TransportError as exc:
+            self.c["bus_errors"] += 1
+            if fault_on_error:
+                self._fault(f"CAN send failed: {exc}")
+            return False
+
+    def _send_set(self, codes, seq, fault_on_error: bool = True) -> bool:
+        for m in self.layout.command_frames(codes, seq):
+            if not self._send(m, fault_on_error):
+                return False
+        self._out_codes = np.asarray(codes, dtype=np.int64).copy()
+        self._sent_since_tick = True
+        self.c["command_sets_sent"] += 1
+        return True
+
+    def _zero_output(self):
+        self._send_set(np.zeros(self.n, dtype=np.int64), self._held_seq, fault_on_error=False)
+
+    def _enable_locked(self, before_sync: bool = False) -> bool:
+        """Enable now.  Commands computed from samples measured before the enable are
+        ignored: from sample k + 1 when the last SYNC sent was k, or from k itself when
+        called before SYNC(k) (``before_sync``, the loop's auto-enable)."""
+        if not self._send(P.CONTROL.frame([1, int(self.cfg.lockstep), int(self.cfg.fd), self.n, self.period_us])):
+            return False
+        self._held_effort = None
+        self._last_cmd_stamp = None
+        self._last_cmd_mono = None
+        self._enable_mono = self._clock()
+        self._enable_k = max(self._k, 0)
+        self._accept_from_k = max(self._k, 0) if before_sync else self._k + 1
+        self._consecutive_missing = 0
+        self._set_state(ENABLED, "enabled")
+        return True
+
+    def _fault(self, reason: str) -> None:
+        self.c["faults"] += 1
+        self._held_effort = None
+        if self.state != FAULT:
+            self._set_state(FAULT, reason, level=logging.ERROR)
+        else:
+            self.reason = reason
+        self._send(P.ESTOP.frame([P.ESTOP_SOURCES["bridge_fault"]]), fault_on_error=False)
+        self._zero_output()
+
+    def _hold_codes(self) -> np.ndarray:
+        if self.state == ENABLED and self._held_effort is not None:
+            codes, _ = self.chain.command_effort(self._clamp_limits(self._held_effort))
+            return codes
+        return np.zeros(self.n, dtype=np.int64)
+
+    # ------------------------------------------------------------ frames in
+    def _drain(self, timeout: float = 0.0) -> None:
+        """Process everything already received (or wait up to ``timeout`` for one)."""
+        while True:
+            try:
+                msg = self.transport.recv(timeout)
+            except TransportError as exc:
+                with self._lock:
+                    self._fault(f"CAN receive failed: {exc}")
+                return
+            if msg is None:
+                return
+            self._frame(msg, None)
+            timeout = 0.0
+
+    def _frame(self, msg, k):
+        """Handle one received frame; returns (group, decoded) for feedback of sample k."""
+        with self._lock:
+            if msg.is_error_frame:
+                self.c["bus_errors"] += 1
+                self._fault(f"CAN error frame received (id 0x{msg.arbitration_id:x})")
+                return None
+            codec = None if msg.is_extended_id else P.BY_ID.get(msg.arbitration_id)
+            if codec is None or codec.sender != P.DAQ:
+                self.c["unknown_frames"] += 1
+                if not self.cfg.ignore_unknown_ids:
+                    self._fault(f"unknown frame id 0x{msg.arbitration_id:x} on the bus "
+                                "(can.ignore_unknown_ids to tolerate)")
+                return None
+            if not codec.accepts(msg):
+                self.c["malformed_frames"] += 1
+                self._fault(f"malformed {codec.name} frame: {len(msg.data)} bytes, fd={msg.is_fd}, "
+                            f"remote={msg.is_remote_frame} (expected {codec.length} bytes, fd={codec.is_fd})")
+                return None
+            group = self.layout.feedback_index.get(codec.frame_id)
+            if group is not None:
+                dec = self.layout.decode_feedback(group, msg.data)
+                if k is not None and dec[0] == (k & 0xFF):
+                    return group, dec
+                self.c["stale_feedback"] += 1
+                return None
+            if codec is P.DEVICE_STATUS:
+                self._on_status(codec.decode_dict(msg.data))
+            elif codec is P.DEVICE_ERROR:
+                self._on_device_error(codec.decode_dict(msg.data))
+            else:
+                # a DAQ frame of the other layout (FD vs classic): configuration mismatch
+                self.c["malformed_frames"] += 1
+                self._fault(f"{codec.name} received but the bridge uses the "
+                            f"{'FD' if self.cfg.fd else 'classic'} layout (can.fd)")
+            return None
+
+    def _on_status(self, v: dict):
+        self.device_status = {"emulated": bool(v["emulated"]), "lockstep": bool(v["lockstep"]),
+                              "fd_layout": bool(v["fd_layout"]), "axes": v["axes"],
+                              "watchdog_trips": v["watchdog_trips"], "rx_errors": v["rx_errors"],
+                              "ilim_mask": v["ilim_mask"]}
+        self.device_state = v["state"]
+        self.device_seen.set()
+        if v["axes"] != self.n:
+            self._fault(f"the DAQ has {v['axes']} axes, the robot {self.n}")
+        elif self.cfg.lockstep and not v["emulated"]:
+            self._fault("lockstep needs the emulated DAQ (sim backend or sim_device); this DAQ is real")
+
+    def _on_device_error(self, v: dict):
+        self.c["device_errors"] += 1
+        name = P.ERROR_NAMES.get(v["code"], f"code {v['code']}")
+        self.last_device_error = f"{name} (detail {v['detail']}, frame 0x{v['frame_id']:x})"
+        if self.state in (ENABLED, TIMEOUT) or name in ("plant_failure", "axes_mismatch"):
+            self._fault(f"DAQ error: {self.last_device_error}")
+
+    # ------------------------------------------------------------ one sample
+    def _prepare(self, k: int, now: int) -> None:
+        """Before SYNC(k): timeout check, keep-alive command set, heartbeat (under the lock)."""
+        self._k = k
+        if self._auto_enable_pending:
+            self._auto_enable_pending = False
+            if self.state == DISABLED:
+                self._enable_locked(before_sync=True)
+        if self.state == ENABLED and not self.cfg.lockstep:
+            ref = self._last_cmd_mono if self._last_cmd_mono is not None else self._enable_mono
+            if now - ref > self._timeout_ns:
+                self.c["timeouts"] += 1
+                self._held_effort = None
+                self._set_state(TIMEOUT, f"timeout: no fresh command for {self.cfg.command_timeout} s, "
+                                         "zero output", level=logging.WARNING)
+        if not self._sent_since_tick:
+            self._send_set(self._hold_codes(), self._held_seq)
+        self._sent_since_tick = False
+        self._applied_codes = self._out_codes.copy()
+        t = now / 1e9
+        if t - self._last_hb >= self.cfg.heartbeat_period:
+            self._last_hb = t
+            self._hb_counter = (self._hb_counter + 1) & 0xFF
+            self._send(P.HEARTBEAT.frame([self.state, self._hb_counter]))
+            if self.transport.state == "error":
+                self._fault("CAN bus off (interface reports error state)")
+
+    def _acquire(self, k: int, deadline_ns: int) -> tuple[Sample | None, int]:
+        """Send SYNC(k), collect the feedback of k until ``deadline_ns``.  Returns the
+        sample (or None) and the ns spent waiting for the DAQ."""
+        with self._lock:
+            if not self._send(P.SYNC.frame([k & 0xFF])):
+                return None, 0
+        groups = len(self.layout.feedback)
+        got: list = [None] * groups
+        missing = groups
+        waited = 0
+        while missing:
+            t0 = self._clock()
+            remaining = deadline_ns - t0
+            if remaining <= 0:
+                break
+            try:
+                msg = self.transport.recv(remaining / 1e9)
+            except TransportError as exc:
+                with self._lock:
+                    self._fault(f"CAN receive failed: {exc}")
+                break
+            finally:
+                waited += self._clock() - t0
+            if msg is None:
+                break
+            r = self._frame(msg, k)
+            if r is not None and got[r[0]] is None:
+                got[r[0]] = r[1]
+                missing -= 1
+        with self._lock:
+            if missing:
+                self.c["feedback_missing"] += 1
+                self._consecutive_missing += 1
+                if self._consecutive_missing >= self.cfg.feedback_loss_limit and self.state != FAULT:
+                    self._fault(f"no feedback from the DAQ for {self._consecutive_missing} samples")
+                return None, waited
+            self._consecutive_missing = 0
+            return self._decode_sample(k, got), waited
+
+    def _decode_sample(self, k: int, got) -> Sample:
+        n = self.n
+        counts = np.zeros(n, dtype=np.int64)
+        ilim = np.zeros(n, dtype=bool)
+        dev_state = got[0][1]
+        for f, (sample, state, stale, cnts, lims) in zip(self.layout.feedback, got):
+            for a, c, lim in zip(f.axes, cnts, lims):
+                counts[a] = c
+                ilim[a] = bool(lim)
+            if state != P.DEV_ENABLED:
+                dev_state = state        # frames of one sample disagree: believe the non-enabled one
+        if self.cfg.encoder_offset is not None and self.cfg.encoder_offset.any():
+            counts = (counts - self.cfg.encoder_offset) % self.chain.mod
+        q = self.decoder.update(counts)
+        gap = 1 if self._k_last_published is None else k - self._k_last_published
+        if self._last_q is None or gap <= 1:
+            v = self.velocity.update(q)
+        elif gap <= MAX_INTERPOLATED_GAP:
+            # missing samples: feed the filter the straight line across the gap, so the
+            # difference is taken over the true interval and the filter keeps its time constant
+            q0 = self._last_q
+            for i in range(1, gap + 1):
+                v = self.velocity.update(q0 + (q - q0) * (i / gap))
+        else:
+            self.velocity.reset()
+            v = self.velocity.update(q)
+        self._last_q = q
+        self._k_last_published = k
+        if dev_state == P.DEV_ENABLED:
+            effort, _ = self.chain.dac_to_effort(self._applied_codes)
+        else:
+            effort = np.zeros(n)
+        if ilim.any():
+            self.c["current_limited_samples"] += 1
+        self.device_state = dev_state
+        if self.cfg.joint_limits is not None:
+            lo, hi = self.cfg.joint_limits
+            self._beyond = (q > hi).astype(np.int64) - (q < lo).astype(np.int64)
+        if (self.state in (ENABLED, TIMEOUT) and dev_state != P.DEV_ENABLED
+                and k > self._enable_k + ENABLE_GRACE_SAMPLES):
+            self._fault(f"the DAQ reports state {P.DEVICE_STATE_NAMES.get(dev_state, dev_state)} "
+                        "while the bridge is enabled")
+        self.c["samples"] += 1
+        return Sample(k, self._stamp(k), q, v, effort, dev_state, ilim)
+
+    def _publish(self, sample: Sample) -> None:
+        self._published_mono = self._clock()
+        if self.on_sample is not None:
+            self.on_sample(sample)
+
+    # ------------------------------------------------------------ the loops
+    def _guarded(self, target):
+        try:
+            target()
+        except Exception as exc:  # noqa: BLE001 - report, zero the output, never die silently
+            LOG.exception("bridge loop died")
+            with self._lock:
+                self.c["internal_errors"] += 1
+                self._fault(f"internal error in the loop: {exc!r}")
+
+    def _setup_thread(self):
+        _reduce_timer_slack()
+        prio = int(self.cfg.realtime_priority)
+        if prio > 0:
+            try:
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))
+            except (OSError, AttributeError) as exc:
+                self._event(logging.WARNING, f"realtime_priority {prio}: SCHED_FIFO not available ({exc})")
+
+    def _sleep_until(self, deadline_ns: int) -> None:
+        while not self._stop.is_set():
+            rem = deadline_ns - self._clock()
+            if rem <= 0:
+                return
+            time.sleep(min(rem, 50_000_000) / 1e9)
+
+    def _run_realtime(self):
+        self._setup_thread()
+        dt = self.dt_ns
+        mono0 = self._mono0
+        k = 0
+        prev_start = None
+        while not self._stop.is_set():
+            deadline = mono0 + k * dt
+            self._sleep_until(deadline)
+            if self._stop.is_set():
+                break
+            start = self._clock()
+            late = start - deadline
+            if late > dt // 2:
+                self.c["missed_deadlines"] += 1
+            if late >= dt:                      # no bunched catch-up ticks: skip to now
+                k_now = (start - mono0) // dt
+                self.c["skipped_samples"] += k_now - k
+                k = k_now
+                deadline = mono0 + k * dt
+            if prev_start is not None:
+                self.period_stats.add((start - prev_start) / 1e3)
+            prev_start = start
+            try:
+                _, waited = self.cycle(k, start, deadline)
+            except Exception as exc:  # noqa: BLE001
+                LOG.exception("bridge tick failed")
+                with self._lock:
+                    self.c["internal_errors"] += 1
+                    self._fault(f"internal error: {exc!r}")
+                waited = 0
+            self.work_stats.add((self._clock() - start - waited) / 1e3)
+            k += 1
+
+    def cycle(self, k: int, now: int, deadline: int | None = None) -> tuple[Sample | None, int]:
+        """One realtime sample k at monotonic time ``now`` (ns): timeout check and
+        keep-alive command set, SYNC(k), the feedback (until ``deadline`` + the
+        feedback timeout), ``on_sample``.  Returns (sample or None, ns spent waiting
+        for the DAQ).  The loop thread calls this; tests may call it directly."""
+        with self._lock:
+            self._prepare(k, now)
+        sample, waited = self._acquire(k, (now if deadline is None else deadline) + self._fb_timeout_ns)
+        if sample is not None:
+            self._publish(sample)
+        return sample, waited
+
+    def _run_lockstep(self):
+        self._setup_thread()
+        timeout_ns = int(self.cfg.lockstep_timeout * 1e9)
+        k = 0
+        sample = None
+        prev_start = None
+        while not self._stop.is_set():
+            start = self._clock()
+            if prev_start is not None:
+                self.period_stats.add((start - prev_start) / 1e3)
+            prev_start = start
+            with self._lock:
+                self._prepare(k, start)
+                self._cmd_for_k = False
+                self._cmd_event.clear()
+            sample, waited = self._acquire(k, start + timeout_ns)
+            if sample is not None:
+                self._publish(sample)
+            work = self._clock() - start - waited      # the bridge's own time for this sample
+            # wait for the command of sample k; until the first command ever arrives,
+            # hold sample 0 and re-publish it (the run starts when the controller is up)
+            while not self._stop.is_set():
+                if self._cmd_event.wait(self.cfg.lockstep_timeout):
+                    break
+                with self._lock:
+                    if self._cmd_for_k:
+                        break
+                    if not self._first_command_seen and sample is not None and k == 0:
+                        self._publish(sample)
+                        continue
+                    self.c["lockstep_timeouts"] += 1
+                    self._held_effort = None
+                    if self.state == ENABLED:
+                        self.c["timeouts"] += 1
+                        self._set_state(TIMEOUT, f"timeout: no command for sample {k} within "
+                                                 f"lockstep_timeout {self.cfg.lockstep_timeout} s, zero output",
+                                        level=logging.WARNING)
+                    self._zero_output()
+                    self._sent_since_tick = True
+                    break
+            with self._lock:
+                if not self._sent_since_tick:       # a command arrived but was not applied
+                    self._zero_output()
+            self.work_stats.add(work / 1e3)
+            k += 1

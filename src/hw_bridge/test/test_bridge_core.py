@@ -1,0 +1,372 @@
+"""The bridge core's safety behaviour, sample by sample (``cycle`` with a fake clock).
+
+Each test checks what goes out on the bus (a sniffer on the virtual channel decodes
+the command sets), the state, and the counters.  The emulated DAQ answers from its
+own thread; its watchdog is set long so that a slow test machine cannot trip it
+(the watchdog has its own tests in test_device.py).
+"""
+import can
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings, strategies as st
+
+from hw_bridge import protocol as P
+from hw_bridge.bridge import BridgeConfig, BridgeCore, BridgeConfigError
+from hw_bridge.testing import FakeClock, command_sets, drain, hexapod_like_chain
+from hw_bridge.transport import OPENERS, open_bus, register_interface
+
+MS = 1_000_000
+SLOW_DAQ = {"watchdog_timeout": 30.0}
+
+
+@pytest.fixture
+def rt(make_pair):
+    """A realtime 6-axis core driven by hand: returns (core, dev, sniffer, clock, step)."""
+    def build(**kw):
+        clock = FakeClock()
+        kw.setdefault("auto_enable", True)
+        kw.setdefault("feedback_timeout", 1.0)          # real seconds: the fake clock does not move
+        core, dev, sniffer = make_pair(robot=6, run_loop=False, clock_ns=clock, device_kw=SLOW_DAQ, **kw)
+        state = {"k": 0}
+
+        def step(n=1):
+            last = None
+            for _ in range(n):
+                last, _ = core.cycle(state["k"], clock())
+                state["k"] += 1
+                clock.advance(1e-3)
+            return last
+
+        return core, dev, sniffer, clock, step
+    return build
+
+
+def last_set(sniffer):
+    sets = command_sets(drain(sniffer, 0.05), 6)
+    return sets[-1][1] if sets else None
+
+
+def test_starts_disabled_without_auto_enable_and_sends_zero(rt):
+    core, dev, sniffer, clock, step = rt(auto_enable=False)
+    step(3)
+    assert core.state_name == "disabled"
+    assert core.submit(core.stamp_of(2), np.ones(6)).startswith("not applied")
+    assert last_set(sniffer) == [0] * 6
+    assert core.snapshot()["counters"]["commands_ignored_state"] == 1
+
+
+def test_command_is_sent_on_arrival_and_held_until_the_timeout(rt):
+    core, dev, sniffer, clock, step = rt(command_timeout=0.005)
+    step(1)
+    clock.advance(0.0002)
+    effort = np.array([100.0, -50, 25, 0, 10, -200])
+    assert core.submit(core.stamp_of(0), effort) == ""
+    codes = core.chain.command_effort(effort)[0].tolist()
+    assert last_set(sniffer) == codes                  # on arrival, before the next tick
+    s = step(1)                                        # a set went out this period: no re-send
+    assert last_set(sniffer) is None
+    s = step(1)                                        # none in the last period: hold it (ZOH)
+    assert last_set(sniffer) == codes
+    np.testing.assert_array_equal(s.effort, core.chain.dac_to_effort(codes)[0])
+    assert core.state_name == "enabled"
+    step(5)                                            # now 6 ms > 5 ms since the command
+    assert core.state_name == "timeout"
+    assert last_set(sniffer) == [0] * 6                # zero output on that very cycle
+    assert core.snapshot()["counters"]["timeouts"] == 1
+    assert dev.state == P.DEV_ENABLED                  # the DAQ stays enabled, at 0 V
+    # a fresh command resumes (not latched by default)
+    assert core.submit(core.stamp_of(core.k), effort) == ""
+    assert core.state_name == "enabled" and last_set(sniffer) == codes
+    assert core.snapshot()["counters"]["resumes"] == 1
+
+
+def test_timeout_latch_needs_enable(rt):
+    core, dev, sniffer, clock, step = rt(command_timeout=0.003, timeout_latch=True)
+    step(1)
+    core.submit(core.stamp_of(0), np.ones(6))
+    step(5)
+    assert core.state_name == "timeout"
+    assert "latched" in core.submit(core.stamp_of(core.k), np.ones(6))
+    assert core.enable()[0]
+    step(1)
+    assert core.submit(core.stamp_of(core.k), np.ones(6)) == ""
+
+
+def test_estop_latches_zero_output_until_enable(rt):
+    core, dev, sniffer, clock, step = rt()
+    step(1)
+    core.submit(core.stamp_of(0), np.full(6, 100.0))
+    drain(sniffer, 0.05)
+    ok, msg = core.estop()
+    assert ok and core.state_name == "estop"
+    frames = drain(sniffer, 0.2)
+    assert any(m.arbitration_id == P.ESTOP.frame_id for m in frames)
+    assert command_sets(frames, 6)[-1][1] == [0] * 6
+    step(2)
+    assert dev.state == P.DEV_ESTOP
+    assert core.submit(core.stamp_of(core.k), np.ones(6)).startswith("not applied")
+    step(30)                                           # no timeout un-latches it
+    assert core.state_name == "estop" and last_set(sniffer) == [0] * 6
+    ok, msg = core.enable()
+    assert ok and "was estop" in msg
+    before = core.stamp_of(core.k)                     # computed from a sample before the enable
+    assert "before the enable" in core.submit(before, np.ones(6))
+    step(1)
+    assert dev.state == P.DEV_ENABLED
+    assert core.submit(core.stamp_of(core.k), np.ones(6)) == ""
+
+
+def test_invalid_commands_are_rejected_and_counted(rt):
+    core, dev, sniffer, clock, step = rt()
+    step(2)
+    stamp = core.stamp_of(1)
+    assert "length" in core.submit(stamp, np.ones(5))
+    assert "nonfinite" in core.submit(stamp, [1, 2, np.nan, 0, 0, 0])
+    assert "nonfinite" in core.submit(stamp, [1, 2, np.inf, 0, 0, 0])
+    assert "future" in core.submit(core.stamp_of(5), np.ones(6))
+    core.reject("wrong length 3, expected 8")
+    core.reject("payload contains NaN or Inf")
+    snap = core.snapshot()
+    assert snap["rejected"]["length"] == 2 and snap["rejected"]["nonfinite"] == 3
+    assert snap["rejected"]["future"] == 1 and snap["counters"]["commands_rejected"] == 6
+    assert last_set(sniffer) == [0] * 6                # nothing reached the DAQ
+    assert core.submit(stamp, np.ones(6)) == ""
+    assert "duplicate" in core.submit(stamp, np.ones(6))
+    clock.advance(0.5)
+    assert "stale" in core.submit(core.stamp_of(1), np.ones(6))
+
+
+def test_efforts_beyond_the_limit_are_saturated_and_counted(rt):
+    core, dev, sniffer, clock, step = rt()
+    step(1)
+    limit = core.chain.effort_limit
+    core.submit(core.stamp_of(0), np.array([1e6, -1e6, 0, 0, 0, 0]))
+    expect = core.chain.command_effort(np.array([limit[0], -limit[1], 0, 0, 0, 0]))[0].tolist()
+    assert last_set(sniffer) == expect
+    assert core.snapshot()["counters"]["commands_saturated"] == 1
+
+
+def test_efforts_pushing_beyond_a_joint_limit_are_zeroed(rt):
+    home = np.full(6, 0.18)
+    core, dev, sniffer, clock, step = rt(joint_limits=(home - 0.1, home - 0.05))   # home is above
+    step(1)
+    core.submit(core.stamp_of(0), np.array([10.0, -10.0, 10, -10, 10, -10]))
+    sent = last_set(sniffer)
+    assert all(c == 0 for c in sent[0::2]) and all(c < 0 for c in sent[1::2])        # inward allowed
+    assert core.snapshot()["counters"]["limit_clamps"] == 1
+
+
+def test_lost_feedback_faults_after_n_samples(rt):
+    core, dev, sniffer, clock, step = rt(feedback_loss_limit=3, feedback_timeout=0.02)
+    step(2)
+    core.submit(core.stamp_of(1), np.ones(6))
+    dev.stop(shutdown_transport=False)
+    for _ in range(2):
+        assert step(1) is None
+    assert core.state_name == "enabled"
+    step(1)
+    snap = core.snapshot()
+    assert snap["state"] == "fault" and "no feedback" in snap["reason"]
+    assert snap["counters"]["feedback_missing"] == 3
+    frames = drain(sniffer, 0.2)
+    assert any(m.arbitration_id == P.ESTOP.frame_id for m in frames)
+    assert command_sets(frames, 6)[-1][1] == [0] * 6
+
+
+@pytest.mark.parametrize("junk, why", [
+    (can.Message(arbitration_id=0x555, data=b"\x01", is_extended_id=False), "unknown frame"),
+    (can.Message(arbitration_id=P.CODECS["FB_A"].frame_id, data=b"\x00" * 5, is_extended_id=False), "malformed"),
+    (can.Message(arbitration_id=P.SYNC.frame_id, data=b"\x00", is_extended_id=False), "unknown frame"),
+    (can.Message(arbitration_id=P.CODECS["FD_FB"].frame_id, data=bytes(24), is_fd=True, is_extended_id=False),
+     "layout"),
+    (can.Message(is_error_frame=True, arbitration_id=0x40), "error frame"),
+])
+def test_bad_frames_fault_with_zero_output(rt, channel, junk, why):
+    core, dev, sniffer, clock, step = rt()
+    step(1)
+    core.submit(core.stamp_of(0), np.ones(6))
+    with open_bus("virtual", channel) as intruder:
+        intruder.send(junk)
+        step(2)
+    snap = core.snapshot()
+    assert snap["state"] == "fault" and why in snap["reason"], snap["reason"]
+    assert last_set(sniffer) == [0] * 6
+    step(3)
+    assert dev.state == P.DEV_ESTOP                    # the bridge latched the DAQ too
+    assert core.enable()[0]                            # the cause is gone: enable recovers
+    step(2)
+    assert core.state_name == "enabled" and dev.state == P.DEV_ENABLED
+
+
+def test_unknown_ids_can_be_tolerated(rt, channel):
+    core, dev, sniffer, clock, step = rt(ignore_unknown_ids=True)
+    step(1)
+    with open_bus("virtual", channel) as other:
+        other.send(can.Message(arbitration_id=0x555, data=b"\x01", is_extended_id=False))
+        step(2)
+    snap = core.snapshot()
+    assert snap["state"] == "enabled" and snap["counters"]["unknown_frames"] == 1
+
+
+def test_device_errors_fault_the_bridge(rt):
+    core, dev, sniffer, clock, step = rt()
+    step(1)
+    core.submit(core.stamp_of(0), np.ones(6))
+    dev.watchdog_timeout = 1e-9                        # the DAQ's watchdog trips at its next frame
+    step(3)
+    snap = core.snapshot()
+    assert snap["state"] == "fault" and "watchdog" in snap["reason"]
+    assert snap["counters"]["device_errors"] >= 1
+
+
+def test_no_daq_is_a_fault_not_a_crash(channel):
+    chain = hexapod_like_chain(6)
+    cfg = BridgeConfig(chain=chain, home=np.zeros(6), joint_names=tuple("abcdef"), startup_timeout=0.05,
+                       auto_enable=True, feedback_timeout=0.002)
+    core = BridgeCore(cfg, open_bus("virtual", channel))
+    core.start(run_loop=False)
+    assert core.state_name == "fault" and "no DEVICE_STATUS" in core.reason
+    sample, _ = core.cycle(0, core._clock())
+    assert sample is None
+    core.shutdown()
+    core.shutdown()
+
+
+class _BusOff(can.BusABC):
+    def __init__(self, **kw):
+        super().__init__(channel="busoff", **kw)
+
+    def send(self, msg, timeout=None):
+        raise can.CanOperationError("bus off")
+
+    def _recv_internal(self, timeout):
+        return None, False
+
+
+def test_bus_off_is_a_fault_not_a_crash():
+    register_interface("busoff_core", lambda *a, **k: _BusOff())
+    try:
+        cfg = BridgeConfig(chain=hexapod_like_chain(6), home=np.zeros(6), joint_names=tuple("abcdef"),
+                           startup_timeout=0.05, feedback_timeout=0.002)
+        core = BridgeCore(cfg, open_bus("busoff_core", "x"))
+        core.start(run_loop=False)
+        assert core.state_name == "fault" and "send failed" in core.reason
+        core.cycle(0, core._clock())
+        assert core.snapshot()["counters"]["bus_errors"] >= 2
+        core.shutdown()
+    finally:
+        OPENERS.pop("busoff_core")
+
+
+def test_shutdown_sends_zero_and_disable_then_closes_the_bus(rt):
+    core, dev, sniffer, clock, step = rt()
+    step(1)
+    core.submit(core.stamp_of(0), np.full(6, 50.0))
+    drain(sniffer, 0.05)
+    core.shutdown()
+    core.shutdown()
+    frames = drain(sniffer, 0.2)
+    assert command_sets(frames, 6)[-1][1] == [0] * 6
+    ctl = [P.CONTROL.decode_dict(m.data) for m in frames if m.arbitration_id == P.CONTROL.frame_id]
+    assert ctl and ctl[-1]["enable"] == 0
+    assert core.transport.closed
+
+
+def test_encoder_wrap(rt):
+    """Moving down from home the 24-bit counters wrap from 0 to 2^24 - 1 at once; the
+    decoded position must go on smoothly.  Reference: the counter values on the wire,
+    unwrapped independently (signed 24-bit differences)."""
+    core, dev, sniffer, clock, step = rt(velocity_filter_hz=0.0)
+    drain(sniffer, 0.05)
+    samples = [step(1)]
+    for k in range(1, 40):
+        core.submit(core.stamp_of(k - 1), np.full(6, -200.0))
+        samples.append(step(1))
+    layout = P.AxisLayout(6, False)
+    wire = {}
+    for m in drain(sniffer, 0.2):
+        g = layout.feedback_index.get(m.arbitration_id)
+        if g is not None:
+            sample, _, _, counts, _ = layout.decode_feedback(g, m.data)
+            wire.setdefault(sample, {}).update(zip(layout.feedback[g].axes, counts))
+    raw = np.array([[wire[k][a] for a in range(6)] for k in range(40)], dtype=np.int64)
+    assert raw.max() > (1 << 23) and raw[0].max() == 0          # it wrapped below zero
+    delta = (np.diff(raw, axis=0) + (1 << 23)) % (1 << 24) - (1 << 23)
+    unwrapped = np.vstack([raw[:1], raw[:1] + np.cumsum(delta, axis=0)])
+    expect = dev.home + unwrapped / dev.chain.counts_per_unit
+    got = np.array([s.position for s in samples])
+    np.testing.assert_allclose(got, expect, rtol=0, atol=1e-12)
+    assert np.all(got[-1] < dev.home - 0.001)
+    np.testing.assert_allclose(samples[-1].velocity, (got[-1] - got[-2]) / 1e-3, rtol=1e-9)
+
+
+def test_calibration_offset_shifts_the_position(make_pair):
+    clock = FakeClock()
+    offset = np.array([1000, 0, 0, 0, 0, 2 ** 24 - 500])
+    core, dev, sniffer = make_pair(robot=6, run_loop=False, clock_ns=clock, device_kw=SLOW_DAQ,
+                                   auto_enable=True, feedback_timeout=1.0, encoder_offset=offset)
+    s, _ = core.cycle(0, clock())
+    cpu = dev.chain.counts_per_unit
+    np.testing.assert_allclose(s.position, dev.home + np.array([-1000, 0, 0, 0, 0, 500]) / cpu, atol=1e-12)
+
+
+def test_velocity_across_missing_samples_uses_the_true_interval(rt):
+    core, dev, sniffer, clock, step = rt(velocity_filter_hz=0.0)
+    out = {}
+    for k in range(4):
+        out[k] = core.cycle(k, clock())[0]
+        clock.advance(1e-3)
+    clock.advance(2e-3)
+    out[6] = core.cycle(6, clock())[0]                # samples 4 and 5 never happened
+    dq = out[6].position - out[3].position
+    np.testing.assert_allclose(out[6].velocity, dq / 3e-3, rtol=1e-12, atol=1e-12)
+
+
+def test_config_errors_name_the_setting():
+    chain = hexapod_like_chain(6)
+    with pytest.raises(BridgeConfigError, match="command_timeout"):
+        BridgeConfig(chain=chain, home=np.zeros(6), joint_names=tuple("abcdef"), command_timeout=1e-5).validate()
+    with pytest.raises(BridgeConfigError, match="joint_names"):
+        BridgeConfig(chain=chain, home=np.zeros(6), joint_names=("a",)).validate()
+    with pytest.raises(BridgeConfigError, match="encoder_offset"):
+        BridgeConfig(chain=chain, home=np.zeros(6), joint_names=tuple("abcdef"),
+                     encoder_offset=np.full(6, 1 << 24)).validate()
+
+
+_IDS = sorted(P.BY_ID)
+
+
+@st.composite
+def junk_frames(draw):
+    kind = draw(st.sampled_from(["known", "random", "extended", "error"]))
+    if kind == "error":
+        return can.Message(is_error_frame=True, arbitration_id=draw(st.integers(0, 0x7FF)), check=False)
+    if kind == "extended":
+        return can.Message(arbitration_id=draw(st.integers(0, (1 << 29) - 1)), is_extended_id=True,
+                           data=draw(st.binary(max_size=8)), check=False)
+    fid = draw(st.sampled_from(_IDS)) if kind == "known" else draw(st.integers(0, 0x7FF))
+    fd = draw(st.booleans())
+    data = draw(st.binary(max_size=64 if fd else 8))
+    return can.Message(arbitration_id=fid, data=data, is_extended_id=False, is_fd=fd, check=False)
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(batch=st.lists(junk_frames(), min_size=1, max_size=8))
+def test_random_frames_never_crash_the_bridge(make_pair, channel, batch):
+    clock = FakeClock()
+    core, dev, sniffer = make_pair(robot=6, run_loop=False, clock_ns=clock, device_kw=SLOW_DAQ,
+                                   auto_enable=True, feedback_timeout=0.05)
+    core.cycle(0, clock())
+    clock.advance(1e-3)
+    with open_bus("virtual", channel) as intruder:
+        for m in batch:
+            intruder.send(m)
+        for k in (1, 2):
+            core.cycle(k, clock())
+            clock.advance(1e-3)
+    snap = core.snapshot()
+    assert snap["counters"]["internal_errors"] == 0
+    if snap["state"] == "fault":
+        assert command_sets(drain(sniffer, 0.05), 6)[-1][1] == [0] * 6
+    core.shutdown()
+    dev.stop()
