@@ -89,7 +89,7 @@ class BridgeConfig:
     auto_enable: bool = False
     startup_timeout: float = 1.0
     heartbeat_period: float = 0.1
-    feedback_timeout: float | None = None      # realtime: after the deadline; default 0.8 dt
+    feedback_timeout: float | None = None      # realtime: after the deadline; default 0.95 dt
     realtime_priority: int = 0
     stats_window: int = 4096
 
@@ -217,7 +217,7 @@ class BridgeCore:
         self.dt_ns = int(round(config.dt * 1e9))
         self.period_us = int(round(config.dt * 1e6))
         self._timeout_ns = int(round(config.command_timeout * 1e9))
-        fb = config.feedback_timeout if config.feedback_timeout is not None else 0.8 * config.dt
+        fb = config.feedback_timeout if config.feedback_timeout is not None else 0.95 * config.dt
         self._fb_timeout_ns = int(round(fb * 1e9))
         self._lock = threading.RLock()
         self._cmd_event = threading.Event()
@@ -468,8 +468,10 @@ class BridgeCore:
         return (stamp_ns - self.stamp0_ns + self.dt_ns // 2) // self.dt_ns
 
     def _event(self, level, text):
-        LOG.log(level, text)
-        if self.on_event is not None:
+        if self.on_event is None:
+            LOG.log(level, text)
+            return
+        if True:
             try:
                 self.on_event(level, text)
             except Exception:  # noqa: BLE001 - logging must not break the loop
@@ -626,7 +628,10 @@ class BridgeCore:
     def _prepare(self, k: int, now: int) -> None:
         """Before SYNC(k): timeout check, keep-alive command set, heartbeat (under the lock)."""
         self._k = k
-        if self._auto_enable_pending:
+        # auto-enable: lockstep before SYNC(0) (the DAQ's watchdog counts periods there);
+        # realtime once a sample has been published, so that first-call costs (the first
+        # publish, ...) are paid while the DAQ is still disabled and its watchdog idle
+        if self._auto_enable_pending and (self.cfg.lockstep or self._k_last_published is not None):
             self._auto_enable_pending = False
             if self.state == DISABLED:
                 self._enable_locked(before_sync=True)

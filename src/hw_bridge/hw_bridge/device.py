@@ -42,9 +42,10 @@ from .transport import Transport, TransportError
 
 LOG = logging.getLogger("hw_bridge.device")
 
-#: default device watchdog (s): generous against scheduling hiccups of a Python
-#: bridge, short against a robot running away (50 periods)
-DEFAULT_WATCHDOG = 0.05
+#: default watchdog of the emulator (s): 100 periods, generous against a busy PC
+#: stalling a Python bridge (measured: 5 ms stalls are common on a loaded 2-core
+#: machine), still short against a robot running away.  A lab's real DAQ sets its own.
+DEFAULT_WATCHDOG = 0.1
 #: seconds of peak current before the I^2 t fold-back (ASSUMPTION, BE15A8 class)
 DEFAULT_PEAK_TIME = 2.0
 

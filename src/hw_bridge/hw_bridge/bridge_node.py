@@ -1,0 +1,397 @@
+"""The bridge node: ``ros2 run hw_bridge bridge --ros-args -p robot:=fivebar -p backend:=sim``.
+
+A thin rclpy shell around :class:`hw_bridge.bridge.BridgeCore` (docs/INTERFACES.md,
+docs/PROTOCOL.md):
+
+* publishes ``joint_states`` (``sensor_msgs/JointState``, stamp ``t_k``) from the
+  bridge's loop thread, 1 kHz;
+* subscribes ``effort_command`` (``Float64MultiArray``, stamp in ``data[0:2]``) and
+  hands each command to the core, which checks it and sends it on arrival;
+* publishes ``/diagnostics`` at ``diagnostics_rate`` Hz;
+* offers the ``enable`` and ``estop`` services (``std_srvs/Trigger``).
+
+``backend:=sim`` starts the emulated DAQ + amplifiers + robot
+(:mod:`hw_bridge.device`) in-process on a private ``virtual`` CAN channel;
+``backend:=hardware`` opens ``can.interface``/``can.channel`` (any python-can
+interface) and talks to whatever DAQ answers there - the lab's hardware, or
+``sim_device`` on the same bus.  Every parameter is read-only, declared with a
+description and range; a bad value stops the node at start-up (exit code 2) with
+a message naming the parameter.
+"""
+from __future__ import annotations
+
+import collections
+import dataclasses
+import itertools
+import os
+import sys
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.exceptions import ParameterException, ParameterUninitializedException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile
+from std_msgs.msg import Float64MultiArray
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+
+from pose_control.messages import effort_codec, joint_state
+from pose_control.node_main import NodeConfigError, run, stream_qos
+from robot_models.base import ConfigError
+from robot_models.description import load_description
+from robot_models.signal_chain import SignalChain
+
+from .bridge import FAULT, ESTOP, TIMEOUT, BridgeConfig, BridgeConfigError, BridgeCore
+from .device import DEFAULT_PEAK_TIME, DEFAULT_WATCHDOG, device_from_description
+from .transport import TransportError, open_bus, parse_options
+
+_SIM_CHANNELS = itertools.count()
+_T = Parameter.Type
+
+
+class BridgeNode(Node):
+    """hw_bridge: CAN bridge between the control stack and the DAQ (see module docstring)."""
+
+    def __init__(self, node_name: str = "hw_bridge", **kwargs):
+        super().__init__(node_name, **kwargs)
+        self.device = None
+        self.core = None
+        self.sim_channel = None
+        self._transports = []
+        try:
+            self._build()
+        except BaseException:
+            self._cleanup()
+            raise
+
+    # ============================================================ parameters
+    def _declare(self, name, default, description, *, lo=None, hi=None, choices=None):
+        d = ParameterDescriptor(description=description, read_only=True)
+        if choices:
+            d.additional_constraints = "one of: " + ", ".join(choices)
+        if lo is not None:
+            if isinstance(default, float) or default == _T.DOUBLE:
+                d.floating_point_range = [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
+            else:
+                d.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
+        try:
+            self.declare_parameter(name, default, d)
+        except (ParameterException, ValueError, TypeError) as exc:
+            raise NodeConfigError(f"{name}: {exc}") from None
+        value = self._get(name)
+        if choices and value not in choices:
+            raise NodeConfigError(f"{name}: {value!r} is not one of {list(choices)}")
+        return value
+
+    def _get(self, name):
+        try:
+            return self.get_parameter(name).value
+        except ParameterUninitializedException:
+            return None
+
+    def _array(self, name, n, where, *, integer=False, positive=False, signs=False, lo=None, hi=None):
+        value = self._get(name)
+        if value is None:
+            return None
+        arr = list(value)
+        if len(arr) != n:
+            raise NodeConfigError(f"{name}: expected {n} values (one per joint {', '.join(where)}), got {len(arr)}")
+        a = np.asarray(arr, dtype=np.int64 if integer else float)
+        if not integer and not np.all(np.isfinite(a)):
+            raise NodeConfigError(f"{name}: values must be finite, got {arr}")
+        if positive and np.any(a <= 0):
+            raise NodeConfigError(f"{name}: values must be > 0, got {arr}")
+        if signs and np.any(np.abs(a) != 1):
+            raise NodeConfigError(f"{name}: values must be +1 or -1, got {arr}")
+        if lo is not None and (np.any(a < lo) or np.any(a > hi)):
+            raise NodeConfigError(f"{name}: values must be in [{lo}, {hi}], got {arr}")
+        return a
+
+    def _build(self):
+        robot = self._declare("robot", "fivebar", "Robot description: a name in robot_models/robots or a YAML path")
+        backend = self._declare("backend", "sim", "sim: emulated DAQ + amplifiers + robot on an in-process "
+                                "virtual CAN bus; hardware: the DAQ on can.interface/can.channel",
+                                choices=("sim", "hardware"))
+        mode = self._declare("mode", "realtime", "realtime: the bridge's 1 kHz thread owns the clock; lockstep "
+                             "(emulated DAQ only): the plant advances when the command of each sample arrived",
+                             choices=("realtime", "lockstep"))
+        auto_enable = self._declare("auto_enable", _T.BOOL, "Enable at start-up (default: true for sim, "
+                                    "false for hardware, where the enable service must be called)")
+        command_timeout = self._declare("command_timeout", 0.02, "realtime: no fresh effort_command for this "
+                                        "long [s] -> zero output (state timeout)", lo=0.001, hi=10.0)
+        lockstep_timeout = self._declare("lockstep_timeout", 1.0, "lockstep: wait this long [s] for the command "
+                                         "of a sample, then apply zero for it", lo=0.001, hi=3600.0)
+        timeout_latch = self._declare("timeout_latch", False, "After a timeout, resume only after the enable "
+                                      "service (false: resume with the next fresh command)")
+        loss_limit = self._declare("feedback_loss_limit", _T.INTEGER, "This many samples in a row without "
+                                   "feedback from the DAQ -> fault (default: 10 for hardware, 100 for sim, "
+                                   "where a busy PC is no hazard)", lo=1, hi=100000)
+        qos_reliable = self._declare("qos_reliable", _T.BOOL, "Reliable QoS for joint_states/effort_command "
+                                     "(default: best effort in realtime, reliable in lockstep)")
+        diag_rate = self._declare("diagnostics_rate", 2.0, "/diagnostics publication rate [Hz]", lo=0.1, hi=50.0)
+        prio = self._declare("realtime_priority", 0, "SCHED_FIFO priority of the loop thread (0: normal "
+                             "scheduling; needs CAP_SYS_NICE)", lo=0, hi=99)
+        vf = self._declare("velocity_filter_hz", _T.DOUBLE, "Cut-off of the velocity low-pass [Hz], 0 = plain "
+                           "difference (default: the robot description's)", lo=0.0, hi=1e5)
+        self._declare("joint_limits.lower", _T.DOUBLE_ARRAY, "Lower joint limits [rad|m] (default: description)")
+        self._declare("joint_limits.upper", _T.DOUBLE_ARRAY, "Upper joint limits [rad|m] (default: description)")
+        self._declare("effort_limits", _T.DOUBLE_ARRAY, "Software effort limits [N*m|N]: commands are saturated "
+                      "to these (default: actuators[].effort_limit)")
+        self._declare("calibration.counts_per_rev", _T.INTEGER_ARRAY, "Encoder counts per motor revolution "
+                      "after quadrature x4 (default: description)")
+        self._declare("calibration.encoder_sign", _T.INTEGER_ARRAY, "+1/-1 per axis (default: description)")
+        self._declare("calibration.transmission", _T.DOUBLE_ARRAY, "Motor rad per joint rad|m (default: description)")
+        self._declare("calibration.torque_constant", _T.DOUBLE_ARRAY, "Motor torque constants [N*m/A] (default: "
+                      "description)")
+        self._declare("calibration.amplifier_gain", _T.DOUBLE_ARRAY, "Amplifier gains [A/V] (default: description)")
+        self._declare("calibration.encoder_offset", _T.INTEGER_ARRAY, "Counter reading at calibration.home "
+                      "[counts] (default: 0)")
+        self._declare("calibration.home", _T.DOUBLE_ARRAY, "Joint position at which the counters read "
+                      "calibration.encoder_offset (default: the model's home)")
+        interface = self._declare("can.interface", "socketcan", "python-can interface of the hardware backend "
+                                  "(socketcan, pcan, kvaser, slcan, virtual, ...)")
+        channel = self._declare("can.channel", "can0", "CAN channel of the hardware backend (can0, vcan0, "
+                                "PCAN_USBBUS1, ...)")
+        bitrate = self._declare("can.bitrate", 1_000_000, "Nominal bit rate [bit/s] (SocketCAN: set with ip link; "
+                                "used for the bus-load figure)", lo=10_000, hi=1_000_000)
+        fd = self._declare("can.fd", False, "Use the CAN FD layout (one command and one feedback frame per sample)")
+        data_bitrate = self._declare("can.data_bitrate", 2_000_000, "CAN FD data-phase bit rate [bit/s]",
+                                     lo=500_000, hi=12_000_000)
+        options = self._declare("can.options", "", "Extra python-can bus arguments, 'key=value,key=value'")
+        ignore_unknown = self._declare("can.ignore_unknown_ids", False, "Count frames with unknown ids instead "
+                                       "of faulting (a bus shared with other nodes)")
+        startup_timeout = self._declare("can.startup_timeout", 1.0, "Wait this long [s] for the DAQ's status "
+                                        "at start-up, else fault", lo=0.0, hi=60.0)
+        sim_watchdog = self._declare("sim.watchdog_timeout", DEFAULT_WATCHDOG, "sim: the emulated DAQ's own "
+                                     "watchdog [s]", lo=0.002, hi=60.0)
+        sim_peak_time = self._declare("sim.peak_time", DEFAULT_PEAK_TIME, "sim: seconds at peak current before "
+                                      "the amplifier folds back to continuous current (0: no fold-back)",
+                                      lo=0.0, hi=600.0)
+        self._declare("sim.initial_q", _T.DOUBLE_ARRAY, "sim: initial joint position (default: description)")
+
+        if bitrate > 0 and data_bitrate < bitrate:
+            raise NodeConfigError(f"can.data_bitrate: {data_bitrate} is below can.bitrate {bitrate}")
+        try:
+            opts = parse_options(options)
+        except ValueError as exc:
+            raise NodeConfigError(f"can.options: {exc}") from None
+        try:
+            desc = load_description(robot)
+        except (ConfigError, OSError) as exc:
+            raise NodeConfigError(f"robot: {exc}") from None
+        if desc.chain is None:
+            raise NodeConfigError(f"robot: {robot!r} has no actuators/daq section (needed by the bridge)")
+        model = desc.model
+        n = model.n
+        names = tuple(model.joint_names)
+        self.description = desc
+        self.joint_names = names
+        self.lockstep = mode == "lockstep"
+        self.backend = backend
+
+        chain = self._calibrated_chain(desc.chain, names)
+        home = self._array("calibration.home", n, names)
+        home = model.home() if home is None else home
+        offset = self._array("calibration.encoder_offset", n, names, integer=True, lo=0, hi=desc.chain.mod - 1)
+        lower = self._array("joint_limits.lower", n, names)
+        upper = self._array("joint_limits.upper", n, names)
+        limits = desc.joint_limits
+        if lower is not None or upper is not None:
+            if limits is None and (lower is None or upper is None):
+                raise NodeConfigError("joint_limits.lower/upper: the description has no limits; give both")
+            lower = limits[0] if lower is None else lower
+            upper = limits[1] if upper is None else upper
+            if np.any(lower >= upper):
+                raise NodeConfigError(f"joint_limits.lower: must be < joint_limits.upper, got {lower.tolist()} "
+                                      f"and {upper.tolist()}")
+            limits = (lower, upper)
+        q0 = self._array("sim.initial_q", n, names)
+        if auto_enable is None:
+            auto_enable = backend == "sim"
+        if loss_limit is None:
+            loss_limit = 100 if backend == "sim" else 10
+        self.reliable = (self.lockstep if qos_reliable is None else bool(qos_reliable))
+        cfg = BridgeConfig(chain=chain, home=home, joint_names=names, dt=1e-3, lockstep=self.lockstep, fd=fd,
+                           velocity_filter_hz=desc.velocity_filter_hz if vf is None else float(vf),
+                           joint_limits=limits, encoder_offset=offset, command_timeout=command_timeout,
+                           lockstep_timeout=lockstep_timeout, timeout_latch=timeout_latch,
+                           feedback_loss_limit=loss_limit, ignore_unknown_ids=ignore_unknown,
+                           auto_enable=auto_enable, startup_timeout=startup_timeout, realtime_priority=prio)
+        try:
+            cfg.validate()
+        except BridgeConfigError as exc:
+            raise NodeConfigError(str(exc)) from None
+
+        # ----------------------------------------------------------- the bus
+        try:
+            if backend == "sim":
+                ch = self.sim_channel = f"hw_bridge-sim-{os.getpid()}-{next(_SIM_CHANNELS)}"
+                dev_bus = open_bus("virtual", ch, bitrate, fd, data_bitrate, name=f"sim:{ch}")
+                self._transports.append(dev_bus)
+                self.device = device_from_description(desc, dev_bus, initial_q=q0, watchdog_timeout=sim_watchdog,
+                                                      peak_time=sim_peak_time, fd=fd)
+                self.device.start()
+                bus = open_bus("virtual", ch, bitrate, fd, data_bitrate, name=f"sim:{ch}")
+                self.hardware_id = f"sim (virtual CAN {ch})"
+            else:
+                bus = open_bus(interface, channel, bitrate, fd, data_bitrate, opts)
+                self.hardware_id = f"{interface}:{channel}"
+        except TransportError as exc:
+            raise NodeConfigError(f"can.interface/can.channel: {exc}") from None
+        self._transports.append(bus)
+
+        # -------------------------------------------------------- ROS side
+        qos = stream_qos(self.reliable)
+        self._codec = effort_codec(names, model.effort_units)
+        self._js_pub = self.create_publisher(JointState, "joint_states", qos)
+        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", QoSProfile(depth=10))
+        self._sub = self.create_subscription(Float64MultiArray, "effort_command", self._on_command, qos)
+        self._srv_enable = self.create_service(Trigger, "enable", self._on_enable)
+        self._srv_estop = self.create_service(Trigger, "estop", self._on_estop)
+        self._diag_timer = self.create_timer(1.0 / diag_rate, self._publish_diagnostics)
+        # state changes are queued by the loop thread and logged from the executor: an rclpy
+        # log call costs 0.25 ms (16 ms the first time), too much inside the 1 kHz loop
+        self._events = collections.deque(maxlen=200)
+        self._event_timer = self.create_timer(0.1, self._log_events)
+        self.get_logger().info(
+            f"{robot} ({n} axes) via {self.hardware_id}, {mode}, {'CAN FD' if fd else 'classic CAN'} layout, "
+            f"QoS {'reliable' if self.reliable else 'best effort'}, auto_enable {auto_enable}")
+        stamp0 = 0 if self.lockstep else self.get_clock().now().nanoseconds
+        self.core = BridgeCore(cfg, bus, on_sample=self._publish_sample, stamp0_ns=stamp0,
+                               on_event=lambda level, text: self._events.append((level, text)))
+        self.core.start()
+
+    def _calibrated_chain(self, chain: SignalChain, names) -> SignalChain:
+        n = chain.n
+        overrides = {
+            "encoder_counts_per_rev": self._array("calibration.counts_per_rev", n, names, integer=True, positive=True),
+            "encoder_sign": self._array("calibration.encoder_sign", n, names, integer=True, signs=True),
+            "transmission": self._array("calibration.transmission", n, names, positive=True),
+            "torque_constant": self._array("calibration.torque_constant", n, names, positive=True),
+            "amplifier_gain": self._array("calibration.amplifier_gain", n, names, positive=True),
+            "effort_limit": self._array("effort_limits", n, names, positive=True),
+        }
+        specs = []
+        for i, spec in enumerate(chain.actuators):
+            changes = {}
+            for field_name, arr in overrides.items():
+                if arr is not None:
+                    v = arr[i]
+                    changes[field_name] = int(v) if field_name in ("encoder_counts_per_rev", "encoder_sign") \
+                        else float(v)
+            specs.append(dataclasses.replace(spec, **changes) if changes else spec)
+        new = SignalChain(specs, chain.daq)
+        over = new.effort_limit > new.peak_effort
+        if np.any(over):
+            self.get_logger().warning(
+                f"effort_limits: above what the amplifiers can deliver at peak current on "
+                f"{[names[i] for i in np.flatnonzero(over)]} ({new.peak_effort[over].tolist()})")
+        return new
+
+    # ============================================================ callbacks
+    def _publish_sample(self, s) -> None:
+        try:
+            self._js_pub.publish(joint_state(s.stamp_ns, self.joint_names, s.position, s.velocity, s.effort))
+        except Exception as exc:  # noqa: BLE001 - e.g. the context shutting down under the loop thread
+            if rclpy.ok():
+                self.get_logger().error(f"joint_states publish failed: {exc}", throttle_duration_sec=1.0)
+
+    def _on_command(self, msg: Float64MultiArray) -> None:
+        stamp, payload, reason = self._codec.decode(msg)
+        if stamp is None:
+            self.core.reject(reason)
+            self.get_logger().warning(f"effort_command rejected: {reason}", throttle_duration_sec=1.0)
+            return
+        why = self.core.submit(stamp, payload)
+        if why:
+            self.get_logger().warning(f"effort_command: {why}", throttle_duration_sec=1.0)
+
+    def _on_enable(self, request, response):
+        response.success, response.message = self.core.enable()
+        self.get_logger().info(f"enable: {response.message}")
+        return response
+
+    def _on_estop(self, request, response):
+        response.success, response.message = self.core.estop()
+        self.get_logger().warning(f"estop: {response.message}")
+        return response
+
+    def _log_events(self):
+        log = self.get_logger()
+        while self._events:
+            level, text = self._events.popleft()
+            if level >= 40:
+                log.error(text)
+            elif level >= 30:
+                log.warning(text)
+            else:
+                log.info(text)
+
+    def _publish_diagnostics(self) -> None:
+        snap = self.core.snapshot()
+        st = DiagnosticStatus()
+        st.name = f"{self.get_fully_qualified_name()}: CAN bridge"
+        st.hardware_id = self.hardware_id
+        state = self.core.state
+        st.level = (DiagnosticStatus.ERROR if state == FAULT else
+                    DiagnosticStatus.WARN if state in (ESTOP, TIMEOUT) else DiagnosticStatus.OK)
+        st.message = f"{snap['state']}: {snap['reason']}"
+        st.values = [KeyValue(key=k, value=v) for k, v in diagnostic_values(snap)]
+        arr = DiagnosticArray()
+        arr.header.stamp = self.get_clock().now().to_msg()
+        arr.status = [st]
+        self._diag_pub.publish(arr)
+
+    # ============================================================ shutdown
+    def on_shutdown(self) -> None:
+        """Zero output, disable, stop the loop and the emulator, close the bus (node_main.run)."""
+        self._cleanup()
+
+    def _cleanup(self) -> None:
+        if self.core is not None:
+            self.core.shutdown()
+            if getattr(self, "_events", None):
+                self._log_events()
+        if self.device is not None:
+            self.device.stop()
+        for t in self._transports:
+            t.shutdown()
+
+
+def diagnostic_values(snap: dict) -> list[tuple[str, str]]:
+    """Flatten a core snapshot into (key, value) strings for DiagnosticStatus.values."""
+    out = [("state", snap["state"]), ("mode", snap["mode"]), ("sample", str(snap["sample"]))]
+    for name in ("loop_period_us", "loop_work_us", "command_age_us"):
+        s = snap[name]
+        for q in ("p50", "p99", "max"):
+            out.append((f"{name[:-3]}_{q}_us", f"{s[q]:.1f}"))
+    age = snap["last_command_age_ms"]
+    out.append(("last_command_age_ms", "none" if age is None else f"{age:.1f}"))
+    for k, v in snap["counters"].items():
+        out.append((k, str(v)))
+    for k, v in snap["rejected"].items():
+        out.append((f"rejected_{k}", str(v)))
+    can = snap["can"]
+    for k in ("frames_sent", "frames_received", "send_errors", "recv_errors", "error_frames"):
+        out.append((f"can_{k}", str(can[k])))
+    out.append(("can_bus_load_percent", f"{100.0 * can['bus_load']:.1f}"))
+    out.append(("can_bus_state", can["bus_state"]))
+    out.append(("can_layout", can["layout"]))
+    dev = snap["device"]
+    out.append(("device_state", dev.get("state", "unknown")))
+    for k in ("emulated", "watchdog_trips", "rx_errors", "ilim_mask"):
+        if k in dev:
+            out.append((f"device_{k}", str(dev[k])))
+    out.append(("device_last_error", dev.get("last_error", "")))
+    return out
+
+
+def main(args=None):
+    sys.exit(run(BridgeNode, args))
+
+
+if __name__ == "__main__":
+    main()
