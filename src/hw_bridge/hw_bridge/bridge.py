@@ -26,10 +26,8 @@ counted, and bus problems put the bridge in ``fault``.
 """
 from __future__ import annotations
 
-import ctypes
 import logging
 import math
-import os
 import threading
 import time
 from dataclasses import dataclass, field
@@ -40,6 +38,7 @@ from robot_models.signal_chain import SignalChain, EncoderDecoder, VelocityEstim
 
 from . import protocol as P
 from .protocol import AxisLayout, ProtocolError
+from .rt import reduce_timer_slack, set_realtime_priority
 from .transport import Transport, TransportError
 
 LOG = logging.getLogger("hw_bridge.bridge")
@@ -90,7 +89,7 @@ class BridgeConfig:
     startup_timeout: float = 1.0
     heartbeat_period: float = 0.1
     feedback_timeout: float | None = None      # realtime: after the deadline; default 0.95 dt
-    realtime_priority: int = 0
+    realtime_priority: int = 0             # SCHED_FIFO priority of the loop thread, 0 = normal
     stats_window: int = 4096
 
     def validate(self) -> None:
@@ -171,15 +170,6 @@ class RingStats:
                 "max": float(v.max()), "max_all": float(self.max_all), "count": int(self.count)}
 
 
-def _reduce_timer_slack() -> bool:
-    """Linux: 1 ns timer slack for the calling thread (sleep overshoot 50 -> ~10 us)."""
-    try:
-        libc = ctypes.CDLL(None, use_errno=True)
-        return libc.prctl(29, 1, 0, 0, 0) == 0          # PR_SET_TIMERSLACK
-    except (OSError, AttributeError):
-        return False
-
-
 def classify_rejection(reason: str) -> str:
     """Counter name for a decoder's rejection reason (pose_control.messages)."""
     r = reason.lower()
@@ -239,7 +229,7 @@ class BridgeCore:
         self._last_cmd_stamp: int | None = None
         self._last_cmd_mono: int | None = None
         self._out_codes = np.zeros(self.n, dtype=np.int64)
-        self._applied_codes = np.zeros(self.n, dtype=np.int64)
+        self._applied_codes = np.zeros(self.n, dtype=np.int64)     # output during the coming SYNC
         self._sent_since_tick = False
         self._cmd_for_k = False
         self._first_command_seen = False
@@ -249,6 +239,7 @@ class BridgeCore:
         self._last_hb = -math.inf
         self._hb_counter = 0
         self._consecutive_missing = 0
+        self._inflight: dict[int, tuple[list, np.ndarray]] = {}   # sample -> (frames, codes applied)
         # feedback path
         self.decoder = EncoderDecoder(self.chain, config.home)
         self.velocity = VelocityEstimator(self.n, config.dt, config.velocity_filter_hz)
@@ -261,9 +252,11 @@ class BridgeCore:
         w = config.stats_window
         self.period_stats = RingStats(w)
         self.work_stats = RingStats(w)
+        self.cpu_stats = RingStats(w)
+        self.late_stats = RingStats(w)         # realtime: tick start - its absolute deadline
         self.age_stats = RingStats(w)
         self.c = {k: 0 for k in (
-            "samples", "feedback_missing", "stale_feedback", "missed_deadlines", "skipped_samples",
+            "samples", "feedback_missing", "feedback_late", "stale_feedback", "missed_deadlines", "skipped_samples",
             "commands_received", "commands_applied", "commands_rejected", "commands_saturated",
             "commands_ignored_state", "lockstep_ignored", "lockstep_timeouts", "timeouts", "resumes",
             "limit_clamps", "estops", "faults", "malformed_frames", "unknown_frames", "bus_errors",
@@ -271,6 +264,7 @@ class BridgeCore:
         self.rejected = {k: 0 for k in REJECT_REASONS}
         self._t_started = None
         self._auto_enable_pending = False
+        self.scheduling = "not started"
         # load the compiled chain kernels now rather than in the first sample
         self.chain.command_effort(np.zeros(self.n))
         self.chain.dac_to_effort(np.zeros(self.n, dtype=np.int64))
@@ -448,6 +442,7 @@ class BridgeCore:
             out = {"state": self.state_name, "reason": self.reason, "sample": self._k,
                    "counters": dict(self.c), "rejected": dict(self.rejected),
                    "loop_period_us": self.period_stats.summary(), "loop_work_us": self.work_stats.summary(),
+                   "loop_cpu_us": self.cpu_stats.summary(), "tick_lateness_us": self.late_stats.summary(),
                    "command_age_us": self.age_stats.summary(),
                    "last_command_age_ms": (None if self._last_cmd_mono is None
                                            else (self._clock() - self._last_cmd_mono) / 1e6),
@@ -457,7 +452,7 @@ class BridgeCore:
                    "device": dict(self.device_status,
                                   state=P.DEVICE_STATE_NAMES.get(self.device_state, "unknown"),
                                   last_error=self.last_device_error),
-                   "mode": "lockstep" if self.cfg.lockstep else "realtime"}
+                   "mode": "lockstep" if self.cfg.lockstep else "realtime", "scheduling": self.scheduling}
         return out
 
     # ================================================================ internals
@@ -569,7 +564,8 @@ class BridgeCore:
             timeout = 0.0
 
     def _frame(self, msg, k):
-        """Handle one received frame; returns (group, decoded) for feedback of sample k."""
+        """Handle one received frame; returns (group, decoded) for a feedback frame
+        (``k`` None: feedback is not expected now and counted stale)."""
         with self._lock:
             if msg.is_error_frame:
                 self.c["bus_errors"] += 1
@@ -589,11 +585,10 @@ class BridgeCore:
                 return None
             group = self.layout.feedback_index.get(codec.frame_id)
             if group is not None:
-                dec = self.layout.decode_feedback(group, msg.data)
-                if k is not None and dec[0] == (k & 0xFF):
-                    return group, dec
-                self.c["stale_feedback"] += 1
-                return None
+                if k is None:
+                    self.c["stale_feedback"] += 1
+                    return None
+                return group, self.layout.decode_feedback(group, msg.data)
             if codec is P.DEVICE_STATUS:
                 self._on_status(codec.decode_dict(msg.data))
             elif codec is P.DEVICE_ERROR:
@@ -654,17 +649,24 @@ class BridgeCore:
             if self.transport.state == "error":
                 self._fault("CAN bus off (interface reports error state)")
 
-    def _acquire(self, k: int, deadline_ns: int) -> tuple[Sample | None, int]:
-        """Send SYNC(k), collect the feedback of k until ``deadline_ns``.  Returns the
-        sample (or None) and the ns spent waiting for the DAQ."""
-        with self._lock:
-            if not self._send(P.SYNC.frame([k & 0xFF])):
-                return None, 0
+    def _acquire(self, k: int, deadline_ns: int, carry: bool = True) -> tuple[list, int]:
+        """Send SYNC(k) and collect feedback until ``deadline_ns``.
+
+        Returns the samples completed meanwhile, in order, and the ns spent waiting
+        for the DAQ.  With ``carry`` (realtime) the feedback of sample k may still
+        complete during the next cycle: it is then published late, with its own
+        stamp t_k (counted ``feedback_late``), rather than dropped; a sample is given
+        up (``feedback_missing``) at the end of the cycle after its own."""
         groups = len(self.layout.feedback)
-        got: list = [None] * groups
-        missing = groups
+        with self._lock:
+            sent = self._send(P.SYNC.frame([k & 0xFF]))
+            for j in [j for j in self._inflight if j < k - 1]:
+                self._give_up(j)
+            if sent:
+                self._inflight[k] = ([None] * groups, self._applied_codes.copy())
+        done: list = []
         waited = 0
-        while missing:
+        while k in self._inflight:
             t0 = self._clock()
             remaining = deadline_ns - t0
             if remaining <= 0:
@@ -680,20 +682,37 @@ class BridgeCore:
             if msg is None:
                 break
             r = self._frame(msg, k)
-            if r is not None and got[r[0]] is None:
-                got[r[0]] = r[1]
-                missing -= 1
+            if r is None:
+                continue
+            group, dec = r
+            with self._lock:
+                j = next((j for j in (k, k - 1) if j in self._inflight and dec[0] == (j & 0xFF)), None)
+                if j is None:
+                    self.c["stale_feedback"] += 1
+                    continue
+                got, codes = self._inflight[j]
+                got[group] = dec
+                if all(g is not None for g in got):
+                    del self._inflight[j]
+                    self._consecutive_missing = 0
+                    if j < k:
+                        self.c["feedback_late"] += 1
+                    done.append(self._decode_sample(j, got, codes))
         with self._lock:
-            if missing:
-                self.c["feedback_missing"] += 1
-                self._consecutive_missing += 1
-                if self._consecutive_missing >= self.cfg.feedback_loss_limit and self.state != FAULT:
-                    self._fault(f"no feedback from the DAQ for {self._consecutive_missing} samples")
-                return None, waited
-            self._consecutive_missing = 0
-            return self._decode_sample(k, got), waited
+            if k - 1 in self._inflight:
+                self._give_up(k - 1)
+            if not carry and k in self._inflight:
+                self._give_up(k)
+        return done, waited
 
-    def _decode_sample(self, k: int, got) -> Sample:
+    def _give_up(self, j: int) -> None:
+        del self._inflight[j]
+        self.c["feedback_missing"] += 1
+        self._consecutive_missing += 1
+        if self._consecutive_missing >= self.cfg.feedback_loss_limit and self.state != FAULT:
+            self._fault(f"no feedback from the DAQ for {self._consecutive_missing} samples")
+
+    def _decode_sample(self, k: int, got, applied_codes) -> Sample:
         n = self.n
         counts = np.zeros(n, dtype=np.int64)
         ilim = np.zeros(n, dtype=bool)
@@ -722,7 +741,7 @@ class BridgeCore:
         self._last_q = q
         self._k_last_published = k
         if dev_state == P.DEV_ENABLED:
-            effort, _ = self.chain.dac_to_effort(self._applied_codes)
+            effort, _ = self.chain.dac_to_effort(applied_codes)
         else:
             effort = np.zeros(n)
         if ilim.any():
@@ -754,13 +773,11 @@ class BridgeCore:
                 self._fault(f"internal error in the loop: {exc!r}")
 
     def _setup_thread(self):
-        _reduce_timer_slack()
-        prio = int(self.cfg.realtime_priority)
-        if prio > 0:
-            try:
-                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))
-            except (OSError, AttributeError) as exc:
-                self._event(logging.WARNING, f"realtime_priority {prio}: SCHED_FIFO not available ({exc})")
+        reduce_timer_slack()
+        self.scheduling = set_realtime_priority(int(self.cfg.realtime_priority))
+        if self.scheduling.startswith("normal ("):
+            self._event(logging.WARNING, f"realtime_priority: {self.scheduling}; the loop runs with normal "
+                                         "scheduling (expect more missed deadlines on a busy machine)")
 
     def _sleep_until(self, deadline_ns: int) -> None:
         while not self._stop.is_set():
@@ -781,7 +798,9 @@ class BridgeCore:
             if self._stop.is_set():
                 break
             start = self._clock()
+            cpu0 = time.thread_time_ns()
             late = start - deadline
+            self.late_stats.add(late / 1e3)
             if late > dt // 2:
                 self.c["missed_deadlines"] += 1
             if late >= dt:                      # no bunched catch-up ticks: skip to now
@@ -801,6 +820,7 @@ class BridgeCore:
                     self._fault(f"internal error: {exc!r}")
                 waited = 0
             self.work_stats.add((self._clock() - start - waited) / 1e3)
+            self.cpu_stats.add((time.thread_time_ns() - cpu0) / 1e3)
             k += 1
 
     def cycle(self, k: int, now: int, deadline: int | None = None) -> tuple[Sample | None, int]:
@@ -810,10 +830,10 @@ class BridgeCore:
         for the DAQ).  The loop thread calls this; tests may call it directly."""
         with self._lock:
             self._prepare(k, now)
-        sample, waited = self._acquire(k, (now if deadline is None else deadline) + self._fb_timeout_ns)
-        if sample is not None:
+        done, waited = self._acquire(k, (now if deadline is None else deadline) + self._fb_timeout_ns)
+        for sample in done:
             self._publish(sample)
-        return sample, waited
+        return (done[-1] if done and done[-1].k == k else None), waited
 
     def _run_lockstep(self):
         self._setup_thread()
@@ -823,6 +843,7 @@ class BridgeCore:
         prev_start = None
         while not self._stop.is_set():
             start = self._clock()
+            cpu0 = time.thread_time_ns()
             if prev_start is not None:
                 self.period_stats.add((start - prev_start) / 1e3)
             prev_start = start
@@ -830,10 +851,12 @@ class BridgeCore:
                 self._prepare(k, start)
                 self._cmd_for_k = False
                 self._cmd_event.clear()
-            sample, waited = self._acquire(k, start + timeout_ns)
+            done, waited = self._acquire(k, start + timeout_ns, carry=False)
+            sample = done[-1] if done else None
             if sample is not None:
                 self._publish(sample)
             work = self._clock() - start - waited      # the bridge's own time for this sample
+            self.cpu_stats.add((time.thread_time_ns() - cpu0) / 1e3)
             # wait for the command of sample k; until the first command ever arrives,
             # hold sample 0 and re-publish it (the run starts when the controller is up)
             while not self._stop.is_set():

@@ -132,8 +132,9 @@ class BridgeNode(Node):
         qos_reliable = self._declare("qos_reliable", _T.BOOL, "Reliable QoS for joint_states/effort_command "
                                      "(default: best effort in realtime, reliable in lockstep)")
         diag_rate = self._declare("diagnostics_rate", 2.0, "/diagnostics publication rate [Hz]", lo=0.1, hi=50.0)
-        prio = self._declare("realtime_priority", 0, "SCHED_FIFO priority of the loop thread (0: normal "
-                             "scheduling; needs CAP_SYS_NICE)", lo=0, hi=99)
+        prio = self._declare("realtime_priority", 50, "SCHED_FIFO priority of the 1 kHz loop thread (and of "
+                             "the emulator's in sim), as ros2_control does; needs CAP_SYS_NICE or an rtprio "
+                             "limit, else a warning and normal scheduling. 0: normal scheduling", lo=0, hi=99)
         vf = self._declare("velocity_filter_hz", _T.DOUBLE, "Cut-off of the velocity low-pass [Hz], 0 = plain "
                            "difference (default: the robot description's)", lo=0.0, hi=1e5)
         self._declare("joint_limits.lower", _T.DOUBLE_ARRAY, "Lower joint limits [rad|m] (default: description)")
@@ -233,7 +234,7 @@ class BridgeNode(Node):
                 self._transports.append(dev_bus)
                 self.device = device_from_description(desc, dev_bus, initial_q=q0, watchdog_timeout=sim_watchdog,
                                                       peak_time=sim_peak_time, fd=fd)
-                self.device.start()
+                self.device.start(priority=prio)
                 bus = open_bus("virtual", ch, bitrate, fd, data_bitrate, name=f"sim:{ch}")
                 self.hardware_id = f"sim (virtual CAN {ch})"
             else:
@@ -363,8 +364,9 @@ class BridgeNode(Node):
 
 def diagnostic_values(snap: dict) -> list[tuple[str, str]]:
     """Flatten a core snapshot into (key, value) strings for DiagnosticStatus.values."""
-    out = [("state", snap["state"]), ("mode", snap["mode"]), ("sample", str(snap["sample"]))]
-    for name in ("loop_period_us", "loop_work_us", "command_age_us"):
+    out = [("state", snap["state"]), ("mode", snap["mode"]), ("sample", str(snap["sample"])),
+           ("scheduling", snap["scheduling"])]
+    for name in ("loop_period_us", "tick_lateness_us", "loop_work_us", "loop_cpu_us", "command_age_us"):
         s = snap[name]
         for q in ("p50", "p99", "max"):
             out.append((f"{name[:-3]}_{q}_us", f"{s[q]:.1f}"))

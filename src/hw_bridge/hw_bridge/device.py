@@ -38,6 +38,7 @@ from robot_models.simulation import Plant, PlantError
 
 from . import protocol as P
 from .protocol import AxisLayout, ProtocolError
+from .rt import reduce_timer_slack, set_realtime_priority
 from .transport import Transport, TransportError
 
 LOG = logging.getLogger("hw_bridge.device")
@@ -92,6 +93,7 @@ class EmulatedDevice:
         self.peak_time = float(peak_time)
         self._budget = (self._i_peak ** 2 - self._i_cont ** 2) * max(self.peak_time, 0.0)
         self._i2t = np.zeros(self.n)
+        self._i2t_idle = True
         self._folded = np.zeros(self.n, dtype=bool)
         # mode and output state
         self.state = P.DEV_DISABLED
@@ -137,6 +139,7 @@ class EmulatedDevice:
                 self._handlers[f.codec.frame_id] = self._on_command
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
+        self.scheduling = "not started"
         # load the compiled chain kernels before the first frame arrives
         chain.dac_to_effort(self._codes)
         chain.joint_to_counts(self.home, self.home)
@@ -346,9 +349,12 @@ class EmulatedDevice:
             self._fault(self._clock())
             self._error(self._clock(), "plant_failure", detail=0, frame_id=0)
             return
+        if self._i2t_idle and not (np.abs(self._effort) > self._cont_effort).any():
+            return                      # every current within the continuous limit and no heat stored
         if self._budget.any() and self.state == P.DEV_ENABLED:
             current = self._effort / self._epa
             self._i2t = np.maximum(0.0, self._i2t + (current * current - self._i_cont ** 2) * h)
+            self._i2t_idle = not self._i2t.any()
             folded = np.where(self._folded, self._i2t > 0.5 * self._budget, self._i2t >= self._budget)
             if np.any(folded != self._folded):
                 self._folded = folded
@@ -427,8 +433,13 @@ class EmulatedDevice:
             self.last_error = str(exc)
 
     # ------------------------------------------------------------------ thread
-    def run(self, stop: threading.Event, poll_interval: float = 0.001) -> None:
-        """Serve the bus until ``stop`` is set or the transport is shut down."""
+    def run(self, stop: threading.Event, poll_interval: float = 0.001, priority: int = 0) -> None:
+        """Serve the bus until ``stop`` is set or the transport is shut down.
+
+        ``priority`` > 0: SCHED_FIFO for the serving thread (the emulated hardware
+        must answer a SYNC within the period, like the real DAQ does)."""
+        reduce_timer_slack()
+        self.scheduling = set_realtime_priority(priority)
         while not stop.is_set():
             try:
                 msg = self.transport.recv(poll_interval)
@@ -444,10 +455,12 @@ class EmulatedDevice:
             else:
                 self.poll(now)
 
-    def start(self) -> "EmulatedDevice":
+    def start(self, priority: int = 0) -> "EmulatedDevice":
+        """Serve the bus from a thread of its own (``priority``: see :meth:`run`)."""
         if self._thread is None:
             self._stop.clear()
-            self._thread = threading.Thread(target=self.run, args=(self._stop,), name=self.name, daemon=True)
+            self._thread = threading.Thread(target=self.run, args=(self._stop, 0.001, priority), name=self.name,
+                                            daemon=True)
             self._thread.start()
         return self
 

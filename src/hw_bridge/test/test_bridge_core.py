@@ -57,10 +57,10 @@ def test_starts_disabled_without_auto_enable_and_sends_zero(rt):
 
 def test_command_is_sent_on_arrival_and_held_until_the_timeout(rt):
     core, dev, sniffer, clock, step = rt(command_timeout=0.005)
-    step(1)
+    step(2)                                   # realtime auto-enable follows the first sample
     clock.advance(0.0002)
     effort = np.array([100.0, -50, 25, 0, 10, -200])
-    assert core.submit(core.stamp_of(0), effort) == ""
+    assert core.submit(core.stamp_of(1), effort) == ""
     codes = core.chain.command_effort(effort)[0].tolist()
     assert last_set(sniffer) == codes                  # on arrival, before the next tick
     s = step(1)                                        # a set went out this period: no re-send
@@ -82,8 +82,8 @@ def test_command_is_sent_on_arrival_and_held_until_the_timeout(rt):
 
 def test_timeout_latch_needs_enable(rt):
     core, dev, sniffer, clock, step = rt(command_timeout=0.003, timeout_latch=True)
-    step(1)
-    core.submit(core.stamp_of(0), np.ones(6))
+    step(2)                                   # realtime auto-enable follows the first sample
+    core.submit(core.stamp_of(1), np.ones(6))
     step(5)
     assert core.state_name == "timeout"
     assert "latched" in core.submit(core.stamp_of(core.k), np.ones(6))
@@ -94,8 +94,8 @@ def test_timeout_latch_needs_enable(rt):
 
 def test_estop_latches_zero_output_until_enable(rt):
     core, dev, sniffer, clock, step = rt()
-    step(1)
-    core.submit(core.stamp_of(0), np.full(6, 100.0))
+    step(2)                                   # realtime auto-enable follows the first sample
+    core.submit(core.stamp_of(1), np.full(6, 100.0))
     drain(sniffer, 0.05)
     ok, msg = core.estop()
     assert ok and core.state_name == "estop"
@@ -138,9 +138,9 @@ def test_invalid_commands_are_rejected_and_counted(rt):
 
 def test_efforts_beyond_the_limit_are_saturated_and_counted(rt):
     core, dev, sniffer, clock, step = rt()
-    step(1)
+    step(2)
     limit = core.chain.effort_limit
-    core.submit(core.stamp_of(0), np.array([1e6, -1e6, 0, 0, 0, 0]))
+    core.submit(core.stamp_of(1), np.array([1e6, -1e6, 0, 0, 0, 0]))
     expect = core.chain.command_effort(np.array([limit[0], -limit[1], 0, 0, 0, 0]))[0].tolist()
     assert last_set(sniffer) == expect
     assert core.snapshot()["counters"]["commands_saturated"] == 1
@@ -149,8 +149,8 @@ def test_efforts_beyond_the_limit_are_saturated_and_counted(rt):
 def test_efforts_pushing_beyond_a_joint_limit_are_zeroed(rt):
     home = np.full(6, 0.18)
     core, dev, sniffer, clock, step = rt(joint_limits=(home - 0.1, home - 0.05))   # home is above
-    step(1)
-    core.submit(core.stamp_of(0), np.array([10.0, -10.0, 10, -10, 10, -10]))
+    step(2)                                   # realtime auto-enable follows the first sample
+    core.submit(core.stamp_of(1), np.array([10.0, -10.0, 10, -10, 10, -10]))
     sent = last_set(sniffer)
     assert all(c == 0 for c in sent[0::2]) and all(c < 0 for c in sent[1::2])        # inward allowed
     assert core.snapshot()["counters"]["limit_clamps"] == 1
@@ -161,9 +161,9 @@ def test_lost_feedback_faults_after_n_samples(rt):
     step(2)
     core.submit(core.stamp_of(1), np.ones(6))
     dev.stop(shutdown_transport=False)
-    for _ in range(2):
+    for _ in range(3):                  # a sample is given up at the end of the cycle after its own
         assert step(1) is None
-    assert core.state_name == "enabled"
+    assert core.state_name == "enabled" and core.snapshot()["counters"]["feedback_missing"] == 2
     step(1)
     snap = core.snapshot()
     assert snap["state"] == "fault" and "no feedback" in snap["reason"]
@@ -183,8 +183,8 @@ def test_lost_feedback_faults_after_n_samples(rt):
 ])
 def test_bad_frames_fault_with_zero_output(rt, channel, junk, why):
     core, dev, sniffer, clock, step = rt()
-    step(1)
-    core.submit(core.stamp_of(0), np.ones(6))
+    step(2)                                   # realtime auto-enable follows the first sample
+    core.submit(core.stamp_of(1), np.ones(6))
     with open_bus("virtual", channel) as intruder:
         intruder.send(junk)
         step(2)
@@ -210,8 +210,8 @@ def test_unknown_ids_can_be_tolerated(rt, channel):
 
 def test_device_errors_fault_the_bridge(rt):
     core, dev, sniffer, clock, step = rt()
-    step(1)
-    core.submit(core.stamp_of(0), np.ones(6))
+    step(2)                                   # realtime auto-enable follows the first sample
+    core.submit(core.stamp_of(1), np.ones(6))
     dev.watchdog_timeout = 1e-9                        # the DAQ's watchdog trips at its next frame
     step(3)
     snap = core.snapshot()
@@ -260,8 +260,8 @@ def test_bus_off_is_a_fault_not_a_crash():
 
 def test_shutdown_sends_zero_and_disable_then_closes_the_bus(rt):
     core, dev, sniffer, clock, step = rt()
-    step(1)
-    core.submit(core.stamp_of(0), np.full(6, 50.0))
+    step(2)                                   # realtime auto-enable follows the first sample
+    core.submit(core.stamp_of(1), np.full(6, 50.0))
     drain(sniffer, 0.05)
     core.shutdown()
     core.shutdown()
@@ -308,6 +308,29 @@ def test_calibration_offset_shifts_the_position(make_pair):
     s, _ = core.cycle(0, clock())
     cpu = dev.chain.counts_per_unit
     np.testing.assert_allclose(s.position, dev.home + np.array([-1000, 0, 0, 0, 0, 500]) / cpu, atol=1e-12)
+
+
+def test_late_feedback_is_published_late_with_its_own_stamp(rt, channel):
+    """Feedback of sample k completing during cycle k+1 is published then (stamp t_k)."""
+    import time
+    published = []
+    core, dev, sniffer, clock, step = rt(feedback_timeout=0.001)
+    core.on_sample = published.append
+    answer = dev._handlers[P.SYNC.frame_id]
+
+    def slow_sync(codec, data, now):       # a DAQ that answers 3 ms after the SYNC
+        time.sleep(0.003)
+        answer(codec, data, now)
+
+    dev._handlers[P.SYNC.frame_id] = slow_sync
+    for k in range(5):
+        core.cycle(k, clock())             # waits 1 ms: too short for this DAQ
+        time.sleep(0.01)                   # by the next cycle the answer is there
+        clock.advance(1e-3)
+    assert [s.k for s in published] == [0, 1, 2, 3]
+    assert [s.stamp_ns for s in published] == [core.stamp_of(k) for k in range(4)]
+    snap = core.snapshot()["counters"]
+    assert snap["feedback_late"] == 4 and snap["feedback_missing"] == 0
 
 
 def test_velocity_across_missing_samples_uses_the_true_interval(rt):

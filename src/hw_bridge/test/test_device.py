@@ -28,7 +28,7 @@ def commands(n, codes, seq, fd=False):
 
 @pytest.fixture
 def six(channel):
-    dev, chain, home = six_axis_device(open_bus("virtual", channel), peak_time=0.0)
+    dev, chain, home = six_axis_device(open_bus("virtual", channel), peak_time=0.0, watchdog_timeout=0.05)
     sniffer = open_bus("virtual", channel)
     yield dev, chain, home, sniffer
     dev.stop()

@@ -1,0 +1,42 @@
+"""Scheduling of the 1 kHz threads (the bridge's loop, the emulator's).
+
+Linux only, best effort: each call reports what it achieved instead of raising,
+so that a bridge without the privilege still runs (with normal scheduling and a
+warning), as ros2_control's controller manager does.
+
+* :func:`reduce_timer_slack` - 1 ns timer slack for the calling thread: a
+  ``time.sleep`` then overshoots by ~10 us instead of the default 50-80 us
+  (measured on this project's 2-core machines).
+* :func:`set_realtime_priority` - SCHED_FIFO for the calling thread.  Needs
+  CAP_SYS_NICE or an rtprio limit (``/etc/security/limits.conf``:
+  ``@realtime - rtprio 99``).  Measured on a loaded 2-core machine (load 3, other
+  processes CPU-bound): ticks skipped for lateness fell from 6 % to 0.4 %.
+"""
+from __future__ import annotations
+
+import ctypes
+import os
+
+_PR_SET_TIMERSLACK = 29
+
+
+def reduce_timer_slack() -> bool:
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        return libc.prctl(_PR_SET_TIMERSLACK, 1, 0, 0, 0) == 0
+    except (OSError, AttributeError):
+        return False
+
+
+def set_realtime_priority(priority: int) -> str:
+    """SCHED_FIFO at ``priority`` (1..99) for the calling thread; 0 leaves it alone.
+
+    Returns a description of the scheduling now in force, e.g. ``"SCHED_FIFO 50"``
+    or ``"normal (SCHED_FIFO 50 not permitted: ...)"``."""
+    if priority <= 0:
+        return "normal"
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(int(priority)))
+    except (OSError, AttributeError, ValueError) as exc:
+        return f"normal (SCHED_FIFO {priority} not permitted: {exc})"
+    return f"SCHED_FIFO {priority}"

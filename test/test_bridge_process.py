@@ -1,0 +1,150 @@
+"""The bridge and the emulated DAQ as their own processes, as a user starts them.
+
+* ``python -m hw_bridge.bridge_node --ros-args -p backend:=sim``: joint_states at
+  >= 990 Hz over 5 s (counted after the first message and a 1 s warm-up), exit
+  code 0 on SIGINT;
+* a bad parameter: exit code 2 and a message naming it;
+* ``python -m hw_bridge.device_main`` (sim_device): exit 0 on SIGTERM, 2 on a bad
+  interface.
+
+Each test bounds its own duration; the children inherit this process's
+ROS_DOMAIN_ID and ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST (root conftest.py).
+"""
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGES = ("robot_models", "pose_control", "hw_bridge")
+EXTRA = os.environ.get("BRIDGE_EXTRA_ARGS", "").split()
+
+
+def child_env():
+    env = dict(os.environ)
+    paths = [str(ROOT / "src" / p) for p in PACKAGES]
+    if env.get("PYTHONPATH"):
+        paths.append(env["PYTHONPATH"])
+    env["PYTHONPATH"] = os.pathsep.join(paths)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env["ROS_DOMAIN_ID"] = os.environ["ROS_DOMAIN_ID"]
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
+def stop(proc, sig=signal.SIGINT, timeout=30.0):
+    if proc.poll() is None:
+        proc.send_signal(sig)
+    try:
+        return proc.wait(timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait(5)
+        return None
+
+
+@pytest.mark.slow
+@pytest.mark.ros
+@pytest.mark.timeout(240)
+def test_bridge_process_publishes_at_1khz_and_exits_0_on_sigint():
+    rclpy = pytest.importorskip("rclpy")
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.experimental import EventsExecutor
+    from sensor_msgs.msg import JointState
+
+    proc = subprocess.Popen([sys.executable, "-m", "hw_bridge.bridge_node", "--ros-args",
+                             "-r", "__ns:=/proc_test", "-p", "backend:=sim"] + EXTRA,
+                            env=child_env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    out_lines = []
+    reader = threading.Thread(target=lambda: out_lines.extend(proc.stdout), daemon=True)
+    reader.start()
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    stamps = []
+    try:
+        node = rclpy.create_node("rate_probe", context=ctx)
+        # a deep reader queue: the probe must count what arrives, not drop what it is slow to take
+        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT)
+        node.create_subscription(JointState, "/proc_test/joint_states",
+                                 lambda m: stamps.append(m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec),
+                                 qos)
+        diag = []
+        node.create_subscription(DiagnosticArray, "/diagnostics",
+                                 lambda m: diag.extend({kv.key: kv.value for kv in st.values}
+                                                       for st in m.status if "proc_test" in st.name), 10)
+        ex = EventsExecutor(context=ctx)
+        ex.add_node(node)
+        done = rclpy.task.Future()
+
+        def spin():
+            while not done.done():
+                ex.spin_until_future_complete(done, timeout_sec=0.05)
+
+        th = threading.Thread(target=spin, daemon=True)
+        th.start()
+        t0 = time.monotonic()
+        while not stamps and time.monotonic() - t0 < 150 and proc.poll() is None:
+            time.sleep(0.05)
+        assert stamps, f"no joint_states within 150 s; bridge output:\n{''.join(out_lines)}"
+        time.sleep(1.0)                                   # warm-up
+        n0, t1 = len(stamps), time.monotonic()
+        d0 = dict(diag[-1]) if diag else {}
+        time.sleep(5.0)
+        n1, t2 = len(stamps), time.monotonic()
+        time.sleep(0.6)                                   # the next diagnostics (2 Hz)
+        d1 = dict(diag[-1]) if diag else {}
+        window = stamps[n0:n1]
+        rate = (n1 - n0) / (t2 - t1)
+        distinct = len(set(window))
+        span_ms = (window[-1] - window[0]) / 1e6
+        keys = ("samples", "skipped_samples", "missed_deadlines", "feedback_late", "feedback_missing",
+                "loop_period_p99_us", "loop_period_max_us", "loop_cpu_p50_us", "loop_cpu_p99_us")
+        bridge_says = ", ".join(f"{k} {d0.get(k)} -> {d1.get(k)}" for k in keys)
+        print(f"\njoint_states: {n1 - n0} messages in {t2 - t1:.3f} s = {rate:.1f} Hz "
+              f"({distinct} distinct stamps spanning {span_ms:.0f} ms); bridge: {bridge_says}")
+        rc = stop(proc, signal.SIGINT)
+        done.set_result(True)
+        th.join(5)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        rclpy.try_shutdown(context=ctx)
+    reader.join(5)
+    print("".join(out_lines[-5:]))
+    assert rc == 0, "".join(out_lines)
+    assert distinct == n1 - n0                             # every message a different sample
+    assert rate >= 990.0, f"{rate:.1f} Hz; bridge: {bridge_says}; output:\n{''.join(out_lines[-20:])}"
+
+
+@pytest.mark.ros
+@pytest.mark.timeout(120)
+def test_bridge_process_exits_2_naming_a_bad_parameter():
+    r = subprocess.run([sys.executable, "-m", "hw_bridge.bridge_node", "--ros-args", "-p", "backend:=simulated"],
+                       env=child_env(), capture_output=True, text=True, timeout=110)
+    assert r.returncode == 2
+    assert "backend" in r.stderr and "simulated" in r.stderr
+
+
+@pytest.mark.timeout(120)
+def test_sim_device_process_exits_0_on_sigterm_and_2_on_a_bad_interface():
+    r = subprocess.run([sys.executable, "-m", "hw_bridge.device_main", "--interface", "no_such_interface"],
+                       env=child_env(), capture_output=True, text=True, timeout=110)
+    assert r.returncode == 2 and "no_such_interface" in r.stderr
+    # `virtual` is in-process only: alone on its channel, but the executable runs as in a lab
+    proc = subprocess.Popen([sys.executable, "-m", "hw_bridge.device_main", "--interface", "virtual",
+                             "--channel", "proc-test"], env=child_env(), stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+    t0 = time.monotonic()
+    line = ""
+    while "serving" not in line and time.monotonic() - t0 < 100:
+        line = proc.stdout.readline()
+        if not line and proc.poll() is not None:
+            break
+    assert "serving fivebar (2 axes)" in line
+    assert stop(proc, signal.SIGTERM) == 0
