@@ -148,3 +148,25 @@ def test_sim_device_process_exits_0_on_sigterm_and_2_on_a_bad_interface():
             break
     assert "serving fivebar (2 axes)" in line
     assert stop(proc, signal.SIGTERM) == 0
+
+
+@pytest.mark.ros
+@pytest.mark.timeout(120)
+def test_bridge_process_without_a_daq_faults_and_exits_0_on_sigterm():
+    """hardware backend on a virtual channel nobody answers: the bridge reports a fault
+    (it does not crash or hang) and SIGTERM still ends it with exit code 0."""
+    proc = subprocess.Popen([sys.executable, "-m", "hw_bridge.bridge_node", "--ros-args", "-r", "__ns:=/proc_term",
+                             "-p", "backend:=hardware", "-p", "can.interface:=virtual",
+                             "-p", "can.channel:=nobody-home", "-p", "can.startup_timeout:=0.2"],
+                            env=child_env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    lines = []
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < 100:
+        line = proc.stdout.readline()
+        if not line and proc.poll() is not None:
+            break
+        lines.append(line)
+        if "no DEVICE_STATUS" in line:
+            break
+    assert any("state fault" in x and "no DEVICE_STATUS" in x for x in lines), "".join(lines)
+    assert stop(proc, signal.SIGTERM) == 0, "".join(lines)

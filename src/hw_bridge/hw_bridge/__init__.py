@@ -1,0 +1,11 @@
+"""hw_bridge: the CAN bridge between the ROS 2 control stack and the DAQ (docs/PROTOCOL.md).
+
+* ``hw_bridge.dbc``  - the one definition of every frame (package data)
+* ``protocol``       - the DBC loaded with cantools, precompiled codecs, axis layouts, bus load
+* ``transport``      - any python-can interface behind one thread-safe wrapper
+* ``device``         - the emulated DAQ + amplifiers + robot (the ``sim`` backend)
+* ``bridge``         - the ROS-free bridge core: states, command checks, the two timing modes
+* ``bridge_node``    - the rclpy node (``ros2 run hw_bridge bridge``)
+* ``device_main``    - the emulator as its own process (``ros2 run hw_bridge sim_device``)
+* ``rt``             - thread scheduling helpers; ``testing`` - stand-ins for tests and benchmarks
+"""

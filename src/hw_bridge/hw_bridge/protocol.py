@@ -109,10 +109,6 @@ class FrameCodec:
             out.append(x)
         return out
 
-    def encode_dict(self, values: dict) -> bytes:
-        """Like :meth:`encode` from a name -> value mapping; missing signals are 0."""
-        return self.encode([int(values.get(name, 0)) for name in self.signals])
-
     def decode_dict(self, data) -> dict:
         return dict(zip(self.signals, self.decode(data)))
 
@@ -420,11 +416,6 @@ def wire_time(msg: can.Message, bitrate: float, data_bitrate: float) -> float:
         if len(_TIME_CACHE) < 256:
             _TIME_CACHE[key] = t
     return t
-
-
-def sample_seq(k: int) -> int:
-    """The 8-bit sample counter of SYNC, command and feedback frames."""
-    return k & 0xFF
 
 
 def dac_word_bits() -> int:
