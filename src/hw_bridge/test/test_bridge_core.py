@@ -310,23 +310,23 @@ def test_calibration_offset_shifts_the_position(make_pair):
     np.testing.assert_allclose(s.position, dev.home + np.array([-1000, 0, 0, 0, 0, 500]) / cpu, atol=1e-12)
 
 
-def test_late_feedback_is_published_late_with_its_own_stamp(rt, channel):
-    """Feedback of sample k completing during cycle k+1 is published then (stamp t_k)."""
+def test_late_feedback_is_published_late_with_its_own_stamp(make_pair):
+    """Feedback of sample k completing during cycle k+1 is published then (stamp t_k).
+    Real clock here: a 1 ms window really is 1 ms, and this DAQ answers after 3 ms."""
     import time
     published = []
-    core, dev, sniffer, clock, step = rt(feedback_timeout=0.001)
-    core.on_sample = published.append
+    core, dev, sniffer = make_pair(robot=6, run_loop=False, device_kw=SLOW_DAQ, auto_enable=True,
+                                   feedback_timeout=0.001, on_sample=published.append)
     answer = dev._handlers[P.SYNC.frame_id]
 
-    def slow_sync(codec, data, now):       # a DAQ that answers 3 ms after the SYNC
+    def slow_sync(codec, data, now):
         time.sleep(0.003)
         answer(codec, data, now)
 
     dev._handlers[P.SYNC.frame_id] = slow_sync
     for k in range(5):
-        core.cycle(k, clock())             # waits 1 ms: too short for this DAQ
-        time.sleep(0.01)                   # by the next cycle the answer is there
-        clock.advance(1e-3)
+        core.cycle(k, time.monotonic_ns())
+        time.sleep(0.03)                   # by the next cycle the answer is there
     assert [s.k for s in published] == [0, 1, 2, 3]
     assert [s.stamp_ns for s in published] == [core.stamp_of(k) for k in range(4)]
     snap = core.snapshot()["counters"]

@@ -235,8 +235,7 @@ def test_hardware_backend_against_an_emulated_daq_on_a_virtual_bus(fivebar, chan
     ctl_frames = [P.CONTROL.decode_dict(m.data) for m in frames if m.arbitration_id == P.CONTROL.frame_id]
     assert ctl_frames[-1]["enable"] == 0
     assert node.core.transport.closed
-    time.sleep(0.05)
-    assert dev.state == P.DEV_DISABLED and not dev.effort.any()
+    assert wait_for(lambda: dev.state == P.DEV_DISABLED, 10) and not dev.effort.any()
     dev.stop()
     sniffer.shutdown()
 

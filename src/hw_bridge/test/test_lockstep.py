@@ -161,7 +161,10 @@ def test_lockstep_holds_sample_zero_until_the_first_command(make_pair):
     core, dev, sniffer = make_pair(robot=6, lockstep=True, auto_enable=True, lockstep_timeout=0.02,
                                    on_sample=published.append)
     import time
-    time.sleep(0.3)
+    for _ in range(500):
+        if len(published) >= 3:
+            break
+        time.sleep(0.01)
     assert len(published) >= 3 and {s.k for s in published} == {0}
     assert dev.syncs == 1                          # the plant has not moved on
     core.submit(0, np.zeros(6))
