@@ -55,7 +55,8 @@ _T = Parameter.Type
 class BridgeNode(Node):
     """hw_bridge: CAN bridge between the control stack and the DAQ (see module docstring)."""
 
-    def __init__(self, node_name: str = "hw_bridge", **kwargs):
+    def __init__(self, node_name: str = "hw_bridge", default_robot: str = "fivebar", **kwargs):
+        self._default_robot = default_robot
         super().__init__(node_name, **kwargs)
         self.device = None
         self.core = None
@@ -111,7 +112,7 @@ class BridgeNode(Node):
         return a
 
     def _build(self):
-        robot = self._declare("robot", "fivebar", "Robot description: a name in robot_models/robots or a YAML path")
+        robot = self._declare("robot", self._default_robot, "Robot description: a name in robot_models/robots or a YAML path")
         backend = self._declare("backend", "sim", "sim: emulated DAQ + amplifiers + robot on an in-process "
                                 "virtual CAN bus; hardware: the DAQ on can.interface/can.channel",
                                 choices=("sim", "hardware"))
@@ -132,9 +133,11 @@ class BridgeNode(Node):
         qos_reliable = self._declare("qos_reliable", _T.BOOL, "Reliable QoS for joint_states/effort_command "
                                      "(default: best effort in realtime, reliable in lockstep)")
         diag_rate = self._declare("diagnostics_rate", 2.0, "/diagnostics publication rate [Hz]", lo=0.1, hi=50.0)
-        prio = self._declare("realtime_priority", 50, "SCHED_FIFO priority of the 1 kHz loop thread (and of "
-                             "the emulator's in sim), as ros2_control does; needs CAP_SYS_NICE or an rtprio "
-                             "limit, else a warning and normal scheduling. 0: normal scheduling", lo=0, hi=99)
+        prio = self._declare("realtime_priority", _T.INTEGER, "SCHED_FIFO priority of the 1 kHz loop thread "
+                             "(and of the emulator's in sim), as ros2_control does; needs CAP_SYS_NICE or an "
+                             "rtprio limit, else a warning and normal scheduling. 0: normal scheduling. Default: "
+                             "50 for hardware, 0 for sim (on a 2-core PC two FIFO threads starve the other nodes "
+                             "of the stack: measured in docs/PERFORMANCE.md)", lo=0, hi=99)
         vf = self._declare("velocity_filter_hz", _T.DOUBLE, "Cut-off of the velocity low-pass [Hz], 0 = plain "
                            "difference (default: the robot description's)", lo=0.0, hi=1e5)
         self._declare("joint_limits.lower", _T.DOUBLE_ARRAY, "Lower joint limits [rad|m] (default: description)")
@@ -212,6 +215,8 @@ class BridgeNode(Node):
         q0 = self._array("sim.initial_q", n, names)
         if auto_enable is None:
             auto_enable = backend == "sim"
+        if prio is None:
+            prio = 0 if backend == "sim" else 50
         if loss_limit is None:
             loss_limit = 100 if backend == "sim" else 10
         self.reliable = (self.lockstep if qos_reliable is None else bool(qos_reliable))
@@ -391,9 +396,9 @@ def diagnostic_values(snap: dict) -> list[tuple[str, str]]:
     return out
 
 
-def main(args=None):
-    sys.exit(run(BridgeNode, args))
+def main(args=None, default_robot: str = "fivebar") -> int:
+    return run(lambda: BridgeNode(default_robot=default_robot), args)
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

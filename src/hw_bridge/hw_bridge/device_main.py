@@ -26,9 +26,9 @@ from .protocol import ProtocolError
 from .transport import TransportError, open_bus, parse_options
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(default_robot: str = "fivebar") -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="sim_device", description=__doc__.split("\n\n")[0])
-    p.add_argument("--robot", default="fivebar", help="robot description (name or YAML path)")
+    p.add_argument("--robot", default=default_robot, help="robot description (name or YAML path)")
     p.add_argument("--interface", default="socketcan", help="python-can interface (socketcan, virtual, ...)")
     p.add_argument("--channel", default="vcan0", help="CAN channel")
     p.add_argument("--bitrate", type=int, default=1_000_000, help="nominal bit rate [bit/s]")
@@ -45,8 +45,8 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def main(argv=None) -> int:
-    args = build_parser().parse_args(argv)
+def main(argv=None, default_robot: str = "fivebar") -> int:
+    args = build_parser(default_robot).parse_args(argv)
     logging.basicConfig(level=getattr(logging, str(args.log_level).upper(), logging.INFO),
                         format="[sim_device] %(levelname)s %(message)s")
     log = logging.getLogger("sim_device")

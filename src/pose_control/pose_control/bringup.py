@@ -28,6 +28,7 @@ import threading
 import time
 
 import rclpy
+import rclpy.task
 
 from robot_models.base import ConfigError
 from robot_models.controllers import CONTROLLER_ORDER, check_controller_name
@@ -133,29 +134,39 @@ def run_stack(robot: str, controller: str, mode: str, duration: float, out: str,
     recorder = Recorder(desc.model, duration, reliable=(mode == "lockstep"), namespace=f"/{robot}")
     executor = make_executor()
     executor.add_node(recorder)
-    spin = threading.Thread(target=executor.spin, daemon=True)
-    spin.start()
     timeout = timeout if timeout is not None else 60.0 + (duration * (8.0 if mode == "lockstep" else 1.5))
-    status, why = "ok", ""
+    outcome = {"status": "ok", "why": ""}
+    finished = rclpy.task.Future()
     t0 = time.monotonic()
-    try:
-        for name in START_ORDER:
-            stack.start(name)
+
+    def monitor():
+        """Ends the run (in a worker thread: the executor must spin in the main thread)."""
         while not recorder.done.wait(0.2):
             dead = stack.dead()
             if dead:
-                status, why = "failed", f"{dead[0]} exited early with code {stack.procs[dead[0]].returncode}"
+                outcome.update(status="failed", why=f"{dead[0]} exited early with code "
+                                                    f"{stack.procs[dead[0]].returncode}")
                 break
             if time.monotonic() - t0 > timeout:
-                status, why = "failed", f"timed out after {timeout:.0f} s with {recorder.received} samples"
+                outcome.update(status="failed", why=f"timed out after {timeout:.0f} s with "
+                                                    f"{recorder.received} samples")
                 break
+        finished.set_result(True)
+
+    try:
+        for name in START_ORDER:
+            stack.start(name)
+        watcher = threading.Thread(target=monitor, daemon=True)
+        watcher.start()
+        while not finished.done():
+            executor.spin_until_future_complete(finished, timeout_sec=0.1)
     finally:
         wall = time.monotonic() - t0
         codes = stack.stop()
-        time.sleep(0.2)
         executor.shutdown(timeout_sec=1.0)
         recorder.destroy_node()
         rclpy.try_shutdown()
+    status, why = outcome["status"], outcome["why"]
     bad = {k: v for k, v in codes.items() if v != 0}
     if bad and status == "ok":
         status, why = "failed", f"non-zero exit codes {bad}"
@@ -167,8 +178,11 @@ def run_stack(robot: str, controller: str, mode: str, duration: float, out: str,
     rec.reason = why
     m = metrics(rec, desc.model.angular_pose_indices, desc.model.effort_units)
     m["missing_samples"] = missing
-    diag = {name.split("/", 1)[-1]: values for name, values in recorder.diagnostics.items()
-            if name.startswith(f"{robot}/")}
+    diag = {}
+    for name, values in recorder.diagnostics.items():
+        key = name.lstrip("/")
+        if key.startswith(f"{robot}/"):
+            diag[key[len(robot) + 1:].split(":")[0]] = values
     ros = {"mode": mode, "backend": backend, "wall_time_s": round(wall, 3),
            "samples_per_second": round(recorder.received / max(wall, 1e-9), 1),
            "exit_codes": codes, "cpu_percent": {k: round(v, 1) for k, v in stack.cpu.items()},

@@ -70,9 +70,13 @@ def declare_robot(node: Node, default_robot: str) -> RobotDescription:
 def declare_mode(node: Node) -> tuple[str, bool]:
     """``mode`` and ``qos_reliable`` (default: reliable in lockstep, best effort in realtime)."""
     mode = declare(node, "mode", "realtime", "Timing mode of the stack (docs/INTERFACES.md).", choices=MODES)
-    rel = declare(node, "qos_reliable", "auto", "QoS reliability of the 1 kHz streams: 'true', 'false' or "
-                  "'auto' (reliable in lockstep, best effort in realtime).", choices=("auto", "true", "false"))
-    return mode, (mode == "lockstep") if rel == "auto" else rel == "true"
+    desc = ParameterDescriptor(description="Reliable QoS for the 1 kHz streams (unset: reliable in lockstep, "
+                               "best effort in realtime). Every node of the stack must agree.")
+    try:
+        rel = node.declare_parameter("qos_reliable", Parameter.Type.BOOL, desc).value
+    except Exception as exc:
+        raise NodeConfigError(f"parameter qos_reliable: {exc}") from None
+    return mode, (mode == "lockstep") if rel is None else bool(rel)
 
 
 class Stats:

@@ -73,13 +73,25 @@ class ControllerNode(Node):
         self.throttle = common.Throttle()
         qos = stream_qos(reliable)
         self.cmd_pub = self.create_publisher(Float64MultiArray, "effort_command", qos)
-        self.state_pub = self.create_publisher(Float64MultiArray, "controller_state", qos)
+        # monitoring stream, off the control path: reliable and queued so recorders miss nothing
+        self.state_pub = self.create_publisher(Float64MultiArray, "controller_state", 200)
         self.create_subscription(Float64MultiArray, "pose", self.on_pose, qos)
         self.create_subscription(Float64MultiArray, "desired", self.on_desired, qos)
         self.create_service(Trigger, "~/reset", self.on_reset)
         self.diag_pub = self.create_publisher(common.DiagnosticArray, "/diagnostics", 10)
         self.create_timer(0.5, self.publish_diagnostics)
+        self._warm_up()
         self.get_logger().info(f"{name} controller for {m.name}, gains {self.ctrl.gains}")
+
+    def _warm_up(self):
+        """Run the law once at home so that JIT compilation happens before the first sample."""
+        m = self.model
+        home = m.state_from_joints(m.home(), np.zeros(m.n))
+        if home.ok:
+            st = m.state_at(home.rho.copy(), np.zeros(m.n), chi=home.chi.copy())
+            z = np.zeros(m.n)
+            self.ctrl.compute(st, Reference(home.chi.copy(), z, z), self.dt_nominal)
+        self.ctrl.reset()
 
     # ------------------------------------------------------------------ inputs
     def on_pose(self, msg):
@@ -150,7 +162,7 @@ class ControllerNode(Node):
         internal = self.ctrl.internal_state()
         if internal:
             sp[5 * n:] = np.concatenate(list(internal.values()))
-        self.state_pub.publish(self.state_codec.encode(ps, sp))
+        self.state_pub.publish(self.state_codec.encode_reused(ps, sp))
         self.compute_us.add((time.perf_counter_ns() - t0) / 1e3)
 
     def on_reset(self, request, response):

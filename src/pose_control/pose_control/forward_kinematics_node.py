@@ -28,7 +28,11 @@ class ForwardKinematicsNode(Node):
         self.desc = common.declare_robot(self, default_robot)
         self.model = m = self.desc.model
         self.mode, reliable = common.declare_mode(self)
+        self.config_divider = common.declare(
+            self, "configuration_divider", 10, "Publish `configuration` (for visualisation) every this many "
+            "samples (10: 100 Hz at 1 kHz); `pose` is published every sample.", lo=1, hi=1000)
         self.codec = pose_codec(m)
+        self.config_msg = None
         self.names = list(m.joint_names) + list(m.passive_names)
         self.payload = np.zeros(2 * m.n + 2 * m.m)
         self.previous_rho = None
@@ -45,6 +49,8 @@ class ForwardKinematicsNode(Node):
         self.sub = self.create_subscription(JointState, "joint_states", self.on_joint_states, qos)
         self.diag_pub = self.create_publisher(common.DiagnosticArray, "/diagnostics", 10)
         self.create_timer(0.5, self.publish_diagnostics)
+        # compile / load the kernels now, not on the first live sample
+        m.state_from_joints(m.home(), np.zeros(m.n))
 
     def on_joint_states(self, msg: JointState):
         t0 = time.perf_counter_ns()
@@ -66,8 +72,10 @@ class ForwardKinematicsNode(Node):
         p[2 * n:2 * n + mm] = st.rho
         p[2 * n + mm:] = st.rho_dot
         stamp = stamp_to_ns(msg.header.stamp)
-        self.pose_pub.publish(self.codec.encode(stamp, p))
-        self.config_pub.publish(joint_state(stamp, self.names, st.rho, st.rho_dot, []))
+        self.pose_pub.publish(self.codec.encode_reused(stamp, p))
+        if self.published % self.config_divider == 0:
+            self.config_msg = joint_state(stamp, self.names, st.rho, st.rho_dot, [], self.config_msg)
+            self.config_pub.publish(self.config_msg)
         self.published += 1
         for k, v in st.margins.items():
             if v < self.min_margins.get(k, np.inf):

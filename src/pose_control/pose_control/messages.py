@@ -8,6 +8,7 @@ so a node can log it (throttled), count it and drop the message.
 from __future__ import annotations
 
 import math
+from array import array
 
 import numpy as np
 from builtin_interfaces.msg import Time
@@ -53,14 +54,28 @@ class ArrayCodec:
         self._buf = np.zeros(STAMP_WORDS + self.size)
 
     def encode(self, stamp_ns: int, payload: np.ndarray) -> Float64MultiArray:
+        """A new message (safe to keep, e.g. to re-send it)."""
         msg = Float64MultiArray()
         msg.layout = self.layout
+        msg.data = self._data(stamp_ns, payload)
+        return msg
+
+    def encode_reused(self, stamp_ns: int, payload: np.ndarray) -> Float64MultiArray:
+        """The codec's own message object, refilled: for publishing right away (rclpy
+        serialises on publish); much cheaper at 1 kHz than building a message."""
+        msg = self.__dict__.get("_msg")
+        if msg is None:
+            msg = self._msg = Float64MultiArray()
+            msg.layout = self.layout
+        msg.data = self._data(stamp_ns, payload)
+        return msg
+
+    def _data(self, stamp_ns, payload):
         buf = self._buf
         buf[0] = stamp_ns // 1_000_000_000
         buf[1] = stamp_ns % 1_000_000_000
         buf[STAMP_WORDS:] = payload
-        msg.data = buf.tolist()
-        return msg
+        return array("d", buf.tobytes())
 
     def decode(self, msg: Float64MultiArray) -> tuple[int | None, np.ndarray | None, str]:
         """(stamp_ns, payload (size,), "") or (None, None, reason)."""
@@ -69,13 +84,13 @@ class ArrayCodec:
             return None, None, f"wrong length {len(data)}, expected {STAMP_WORDS + self.size}"
         if msg.layout.data_offset != STAMP_WORDS:
             return None, None, f"layout.data_offset {msg.layout.data_offset}, expected {STAMP_WORDS}"
-        arr = np.asarray(data, dtype=float)
+        arr = np.frombuffer(data, dtype=np.float64) if isinstance(data, array) else np.asarray(data, dtype=float)
         sec, nsec = arr[0], arr[1]
         if not (math.isfinite(sec) and math.isfinite(nsec)) or sec < 0 or not (0 <= nsec < 1e9) \
                 or sec != int(sec) or nsec != int(nsec):
             return None, None, f"invalid stamp words ({sec!r}, {nsec!r})"
-        payload = arr[STAMP_WORDS:]
-        if not np.all(np.isfinite(payload)):
+        payload = arr[STAMP_WORDS:].copy()          # writable: the compiled kernels want it so
+        if not math.isfinite(float(payload @ payload)):
             return None, None, "payload contains NaN or Inf"
         return int(sec) * 1_000_000_000 + int(nsec), payload, ""
 
@@ -123,20 +138,28 @@ def _common_unit(units) -> str:
     return units[0] if len(set(units)) == 1 else "m|rad"
 
 
-def joint_state(stamp_ns: int, names, position, velocity, effort) -> JointState:
-    msg = JointState()
+def joint_state(stamp_ns: int, names, position, velocity, effort, msg: JointState | None = None) -> JointState:
+    """A JointState; pass ``msg`` to refill an existing one (cheaper at 1 kHz)."""
+    if msg is None:
+        msg = JointState()
+        msg.name = list(names)
     msg.header.stamp = ns_to_stamp(stamp_ns)
-    msg.name = list(names)
-    msg.position = [float(v) for v in position]
-    msg.velocity = [float(v) for v in velocity]
-    msg.effort = [float(v) for v in effort]
+    msg.position = array("d", np.asarray(position, dtype=np.float64).tobytes())
+    msg.velocity = array("d", np.asarray(velocity, dtype=np.float64).tobytes())
+    msg.effort = array("d", np.asarray(effort, dtype=np.float64).tobytes())
     return msg
+
+
+def _as_array(values) -> np.ndarray:
+    if isinstance(values, array):
+        return np.frombuffer(values, dtype=np.float64)
+    return np.asarray(values, dtype=float)
 
 
 def check_joint_state(msg: JointState, names) -> tuple[np.ndarray | None, np.ndarray | None, str]:
     """(position, velocity, "") for a well-formed JointState of these joints, in that order."""
     n = len(names)
-    if list(msg.name) != list(names):
+    if msg.name != names and list(msg.name) != list(names):
         if sorted(msg.name) != sorted(names):
             return None, None, f"joint names {list(msg.name)} do not match {list(names)}"
         order = [list(msg.name).index(j) for j in names]
@@ -144,10 +167,10 @@ def check_joint_state(msg: JointState, names) -> tuple[np.ndarray | None, np.nda
         order = None
     if len(msg.position) != n or len(msg.velocity) != n:
         return None, None, f"position/velocity lengths {len(msg.position)}/{len(msg.velocity)}, expected {n}"
-    pos = np.asarray(msg.position, dtype=float)
-    vel = np.asarray(msg.velocity, dtype=float)
+    pos = _as_array(msg.position)
+    vel = _as_array(msg.velocity)
     if order is not None:
         pos, vel = pos[order], vel[order]
-    if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(vel))):
+    if not math.isfinite(float(pos @ pos + vel @ vel)):
         return None, None, "position or velocity contains NaN or Inf"
-    return pos, vel, ""
+    return pos.copy(), vel.copy(), ""

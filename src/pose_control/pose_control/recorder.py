@@ -38,7 +38,9 @@ class Recorder(Node):
         self.diag_levels: dict[str, int] = {}
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000,
                          reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT)
-        self.create_subscription(Float64MultiArray, "controller_state", self.on_state, qos)
+        self.create_subscription(Float64MultiArray, "controller_state", self.on_state,
+                                 QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000,
+                                            reliability=ReliabilityPolicy.RELIABLE))
         self.create_subscription(JointState, "joint_states", self.on_joint_states, qos)
         self.create_subscription(DiagnosticArray, "/diagnostics", self.on_diagnostics, 100)
 
@@ -48,6 +50,8 @@ class Recorder(Node):
         if self.t0 is None:
             self.t0 = stamp
         k = (stamp - self.t0) // self.dt_ns
+        if k >= self.N - 1:
+            self.done.set()           # the last sample of the run (or one after it: samples may skip)
         if not 0 <= k < self.N:
             return
         n = self.model.n
@@ -58,8 +62,10 @@ class Recorder(Node):
         if len(data) > STAMP_WORDS + 5 * n and k % 10 == 0:
             self.internal.append(np.asarray(data[STAMP_WORDS + 5 * n:]))
         self.received += 1
-        if k == self.N - 1:
-            self.done.set()
+
+    @property
+    def last_sample(self) -> int:
+        return int(np.max(np.nonzero(~np.isnan(self.cstate[:, 0]))[0], initial=-1))
 
     def on_joint_states(self, msg):
         stamp = stamp_to_ns(msg.header.stamp)

@@ -102,7 +102,7 @@ class TrajectoryNode(Node):
         if t < 0:
             return
         self.traj.sample_flat(t, self.buf)
-        self.pub.publish(self.codec.encode(stamp, self.buf))
+        self.pub.publish(self.codec.encode_reused(stamp, self.buf))
         self.published += 1
 
     def _reject(self, reason: str):
