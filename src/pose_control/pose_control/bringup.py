@@ -6,8 +6,7 @@
 starts ``hw_bridge`` (``--backend sim``: the emulated DAQ, amplifiers and robot; or
 ``--backend hardware`` with ``--bridge-param can.interface:=socketcan`` ...), the
 ``forward_kinematics``, ``trajectory`` and ``controller`` nodes, each its own process
-in the robot's namespace; records ``controller_state``, ``joint_states`` and
-``/diagnostics`` until the trajectory's last sample; stops the nodes with SIGINT (the
+in the robot's namespace; records ``controller_state`` and ``/diagnostics`` until the trajectory's last sample; stops the nodes with SIGINT (the
 bridge last, so the output is zeroed by its watchdog and then by its own shutdown);
 checks that every process exited 0; and writes ``metrics.json`` (the shape of
 ``robot_models.simulate``'s, plus a ``ros`` section with the bridge's timing figures
@@ -170,7 +169,7 @@ def run_stack(robot: str, controller: str, mode: str, duration: float, out: str,
     bad = {k: v for k, v in codes.items() if v != 0}
     if bad and status == "ok":
         status, why = "failed", f"non-zero exit codes {bad}"
-    rec, missing = recorder.record()
+    rec, missing = recorder.record(desc.chain)
     rec.controller = controller
     if controller != "adaptive":
         rec.internal.pop("theta_hat", None)

@@ -64,7 +64,7 @@ class ControllerNode(Node):
         n = m.n
         self.state_payload = np.zeros(5 * n + len(self.internal_names))
         self.pose = None          # (stamp, payload)
-        self.desired = None
+        self.desired = {}         # stamp -> payload, the last few references
         self.last_stamp = None
         self.last_command = None
         self.counts = {"commands": 0, "refused": 0, "rejected_inputs": 0, "unmatched": 0, "saturated": 0}
@@ -76,7 +76,7 @@ class ControllerNode(Node):
         # monitoring stream, off the control path: reliable and queued so recorders miss nothing
         self.state_pub = self.create_publisher(Float64MultiArray, "controller_state", 200)
         self.create_subscription(Float64MultiArray, "pose", self.on_pose, qos)
-        self.create_subscription(Float64MultiArray, "desired", self.on_desired, qos)
+        self.create_subscription(Float64MultiArray, "desired", self.on_desired, stream_qos(reliable, depth=4))
         self.create_service(Trigger, "~/reset", self.on_reset)
         self.diag_pub = self.create_publisher(common.DiagnosticArray, "/diagnostics", 10)
         self.create_timer(0.5, self.publish_diagnostics)
@@ -105,7 +105,9 @@ class ControllerNode(Node):
         stamp, payload, why = self.desired_codec.decode(msg)
         if stamp is None:
             return self._reject(f"desired rejected: {why}")
-        self.desired = (stamp, payload)
+        self.desired[stamp] = payload
+        if len(self.desired) > 8:
+            del self.desired[min(self.desired)]
         self.step()
 
     def _reject(self, reason):
@@ -119,14 +121,14 @@ class ControllerNode(Node):
 
     # -------------------------------------------------------------------- step
     def step(self):
-        if self.pose is None or self.desired is None:
+        if self.pose is None:
             return
         ps, pp = self.pose
-        ds, dp = self.desired
-        if ps != ds:
-            if max(ps, ds) - min(ps, ds) > 2 * int(self.dt_nominal * 1e9):
+        dp = self.desired.get(ps)
+        if dp is None:
+            if self.desired and max(self.desired) > ps:
                 self.counts["unmatched"] += 1
-                self._say(f"pose and desired of different samples ({ps} vs {ds} ns): waiting")
+                self._say(f"no desired pose for sample {ps} ns (have {sorted(self.desired)[-1]})")
             return
         if ps == self.last_stamp:
             # the same sample again (a lockstep bridge repeating it): repeat the command, no new step

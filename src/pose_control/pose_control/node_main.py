@@ -27,9 +27,12 @@ class NodeConfigError(ValueError):
     """A parameter has an invalid value; the message names the parameter."""
 
 
-def stream_qos(reliable: bool) -> QoSProfile:
-    """QoS of the 1 kHz streams: keep-last depth 1, reliable or best effort (INTERFACES.md)."""
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+def stream_qos(reliable: bool, depth: int = 1) -> QoSProfile:
+    """QoS of the 1 kHz streams: keep-last depth 1, reliable or best effort (INTERFACES.md).
+
+    ``desired`` uses depth 4: the trajectory publishes a sample's reference one period
+    ahead, so two references can be queued at once."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
                       reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT)
 
 

@@ -1,4 +1,4 @@
-"""Records a run of the stack: controller_state, joint_states and /diagnostics.
+"""Records a run of the stack: controller_state and /diagnostics.
 
 Samples are indexed by their stamp, k = (t_k - t_0) / dt with t_0 the stamp of the
 first controller_state, so a lost or repeated message cannot shift the record; the
@@ -12,10 +12,9 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from .messages import STAMP_WORDS, stamp_to_ns
+from .messages import STAMP_WORDS
 
 
 class Recorder(Node):
@@ -26,13 +25,10 @@ class Recorder(Node):
         self.N = int(round(duration / dt)) + 1
         n = model.n
         self.cstate = np.full((self.N, 5 * n), np.nan)
-        self.effort = np.full((self.N + 1, n), np.nan)
-        self.position = np.full((self.N + 1, n), np.nan)
         self.internal: list[np.ndarray] = []
         self.t0 = None
         self.received = 0
         self.duplicates = 0
-        self.first_js = None
         self.done = threading.Event()
         self.diagnostics: dict[str, dict] = {}
         self.diag_levels: dict[str, int] = {}
@@ -41,7 +37,6 @@ class Recorder(Node):
         self.create_subscription(Float64MultiArray, "controller_state", self.on_state,
                                  QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000,
                                             reliability=ReliabilityPolicy.RELIABLE))
-        self.create_subscription(JointState, "joint_states", self.on_joint_states, qos)
         self.create_subscription(DiagnosticArray, "/diagnostics", self.on_diagnostics, 100)
 
     def on_state(self, msg):
@@ -67,34 +62,31 @@ class Recorder(Node):
     def last_sample(self) -> int:
         return int(np.max(np.nonzero(~np.isnan(self.cstate[:, 0]))[0], initial=-1))
 
-    def on_joint_states(self, msg):
-        stamp = stamp_to_ns(msg.header.stamp)
-        if self.t0 is None:
-            return
-        k = (stamp - self.t0) // self.dt_ns
-        if 0 <= k <= self.N and len(msg.effort) == self.model.n:
-            # the effort in sample k is what was applied over [t_(k-1), t_k)
-            self.effort[k] = msg.effort
-            self.position[k] = msg.position
-
     def on_diagnostics(self, msg):
         for st in msg.status:
             self.diagnostics[st.name] = {kv.key: kv.value for kv in st.values}
             self.diagnostics[st.name]["_message"] = st.message
             self.diag_levels[st.name] = st.level[0] if isinstance(st.level, bytes) else int(st.level)
 
-    def record(self):
-        """(RunRecord, missing samples) of what was received."""
+    def record(self, chain=None):
+        """(RunRecord, missing samples) of what was received.
+
+        The applied effort is the commanded one through the signal chain's limit, DAC
+        and amplifier arithmetic (what the bridge reports in joint_states.effort too);
+        samples without a command count as zero."""
         from robot_models.simulation import RunRecord
         n = self.model.n
         c = self.cstate
         missing = int(np.isnan(c[:, 0]).sum())
-        tau_applied = self.effort[1:self.N + 1].copy()
-        tau_applied[np.isnan(tau_applied)] = 0.0
+        tau_cmd = np.nan_to_num(c[:, 2 * n:3 * n])
+        tau_applied = tau_cmd.copy()
+        if chain is not None:
+            for k in range(self.N):
+                tau_applied[k] = chain.dac_to_effort(chain.command_effort(tau_cmd[k])[0])[0]
         rec = RunRecord(robot=self.model.name, controller="", hardware_effects=True, dt=self.dt_ns * 1e-9,
                         t=np.arange(self.N) * self.dt_ns * 1e-9, chi=c[:, 3 * n:4 * n], chi_true=c[:, 3 * n:4 * n],
                         chi_d=c[:, 4 * n:5 * n], tau_cmd=c[:, 2 * n:3 * n], tau_applied=tau_applied,
-                        q=self.position[:self.N])
+                        q=np.full((self.N, n), np.nan))
         if self.internal:
             rec.internal["theta_hat"] = np.array(self.internal)
         return rec, missing

@@ -1,9 +1,12 @@
 """Trajectory node: publishes chi_d, chi_dot_d, chi_ddot_d for every sample of the bridge.
 
-Driven by ``joint_states``: for the sample stamped t_k it publishes ``desired`` stamped
-t_k with the trajectory evaluated at t_k - t_0, where t_0 is the stamp of the first
-sample on which the robot was found at the trajectory's start pose (within
-``max_start_error``).  So realtime and lockstep runs use exactly the same reference.
+Driven by ``joint_states``: when the sample stamped t_k arrives it publishes
+``desired`` for the *next* sample, t_k + dt (and for t_k itself if that was not
+published already, e.g. after a skipped sample), with the trajectory evaluated at
+t - t_0, where t_0 is the stamp of the first sample on which the robot was found at
+the trajectory's start pose (within ``max_start_error``).  The reference of a sample
+is therefore at the controller before the sample's pose, and realtime and lockstep
+runs use exactly the same reference.
 
 The trajectory comes from the robot description (thesis experiment by default) and
 ``trajectory.*`` parameters override it; it is checked against the robot's workspace,
@@ -70,11 +73,14 @@ class TrajectoryNode(Node):
         self.codec = desired_codec(m.pose_names, m.pose_units)
         self.buf = np.zeros(3 * m.n)
         self.t0_ns = None
+        self.last_published = None
+        self.dt_ns = int(round(1e9 * common.declare(self, "dt", 0.001, "Sample period of the bridge (s).",
+                                                    lo=1e-5, hi=0.1)))
         self.published = 0
         self.rejected = 0
         self.last_reason = ""
         self.throttle = common.Throttle()
-        self.pub = self.create_publisher(Float64MultiArray, "desired", stream_qos(reliable))
+        self.pub = self.create_publisher(Float64MultiArray, "desired", stream_qos(reliable, depth=4))
         self.sub = self.create_subscription(JointState, "joint_states", self.on_joint_states, stream_qos(reliable))
         self.diag_pub = self.create_publisher(common.DiagnosticArray, "/diagnostics", 10)
         self.create_timer(0.5, self.publish_diagnostics)
@@ -98,11 +104,16 @@ class TrajectoryNode(Node):
                 return
             self.t0_ns = stamp
             self.get_logger().info(f"trajectory started at stamp {stamp} ns")
-        t = (stamp - self.t0_ns) * 1e-9
-        if t < 0:
+        if stamp < self.t0_ns:
             return
-        self.traj.sample_flat(t, self.buf)
+        if self.last_published is None or self.last_published < stamp:
+            self._publish(stamp)
+        self._publish(stamp + self.dt_ns)
+
+    def _publish(self, stamp):
+        self.traj.sample_flat((stamp - self.t0_ns) * 1e-9, self.buf)
         self.pub.publish(self.codec.encode_reused(stamp, self.buf))
+        self.last_published = stamp
         self.published += 1
 
     def _reject(self, reason: str):
@@ -112,7 +123,7 @@ class TrajectoryNode(Node):
             self.get_logger().warning(reason)
 
     def publish_diagnostics(self):
-        t = 0.0 if self.t0_ns is None else self.published * 1e-3
+        t = 0.0 if self.t0_ns is None else (self.last_published - self.t0_ns) * 1e-9
         started = self.t0_ns is not None
         level = common.OK if started else common.WARN
         msg = "running" if started else (self.last_reason or "waiting for joint_states")
