@@ -15,6 +15,7 @@ export ROS_DOMAIN_ID ?= 42
 
 CONTROLLER ?= computed_torque
 ROBOT      ?= fivebar
+MODE       ?= lockstep
 DURATION   ?= 19
 OUT        ?= results
 
@@ -32,16 +33,23 @@ venv: $(STAMP)
 test: $(STAMP)
 	$(PY) -m pytest
 
+## The ROS 2 stack (bridge with the emulated hardware + FK + trajectory + controller
+## as separate processes) on the thesis trajectory; report in results/<robot>-<controller>.
+demo: $(STAMP)
+	$(PY) -m pose_control.bringup --robot $(ROBOT) --controller $(CONTROLLER) --mode $(MODE) \
+	    --duration $(DURATION) --out $(OUT)/$(ROBOT)-$(CONTROLLER)
+
 ## The in-process closed-loop simulation of every controller, with hardware effects.
 demo-inprocess: $(STAMP)
 	$(PY) -m robot_models.simulate --robot $(ROBOT) --controller all --duration $(DURATION) \
 	    --hardware-effects --out $(OUT)/$(ROBOT)-inprocess
 
-demo: demo-inprocess
-
 ## Benchmarks: print JSON figures (see docs/PERFORMANCE.md).
 bench: $(STAMP)
-	$(PY) benchmarks/bench_models.py
+	$(PY) benchmarks/bench_models.py --robot fivebar
+	$(PY) benchmarks/bench_hexapod.py
+	$(PY) benchmarks/bench_bridge.py
+	$(PY) benchmarks/bench_stack.py --robot $(ROBOT)
 
 ## colcon workspace build (install/ is what `ros2 run` uses on a ROS 2 machine).
 build: $(STAMP)

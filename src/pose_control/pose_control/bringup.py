@@ -183,7 +183,8 @@ def run_stack(robot: str, controller: str, mode: str, duration: float, out: str,
         if key.startswith(f"{robot}/"):
             diag[key[len(robot) + 1:].split(":")[0]] = values
     ros = {"mode": mode, "backend": backend, "wall_time_s": round(wall, 3),
-           "samples_per_second": round(recorder.received / max(wall, 1e-9), 1),
+           "samples_per_second": round(recorder.received / max(recorder.last_arrival - recorder.first_arrival,
+                                                                1e-9), 1),
            "exit_codes": codes, "cpu_percent": {k: round(v, 1) for k, v in stack.cpu.items()},
            "diagnostics": diag}
     doc_extra = {"source": "pose_control.bringup (ROS 2 stack)", "ros": ros}

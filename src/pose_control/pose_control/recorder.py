@@ -7,6 +7,7 @@ number of samples missing is counted.
 from __future__ import annotations
 
 import threading
+import time
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
@@ -27,6 +28,7 @@ class Recorder(Node):
         self.cstate = np.full((self.N, 5 * n), np.nan)
         self.internal: list[np.ndarray] = []
         self.t0 = None
+        self.first_arrival = self.last_arrival = 0.0
         self.received = 0
         self.duplicates = 0
         self.done = threading.Event()
@@ -44,6 +46,8 @@ class Recorder(Node):
         stamp = int(data[0]) * 1_000_000_000 + int(data[1])
         if self.t0 is None:
             self.t0 = stamp
+            self.first_arrival = time.monotonic()
+        self.last_arrival = time.monotonic()
         k = (stamp - self.t0) // self.dt_ns
         if k >= self.N - 1:
             self.done.set()           # the last sample of the run (or one after it: samples may skip)
