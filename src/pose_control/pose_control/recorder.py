@@ -34,8 +34,6 @@ class Recorder(Node):
         self.done = threading.Event()
         self.diagnostics: dict[str, dict] = {}
         self.diag_levels: dict[str, int] = {}
-        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000,
-                         reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT)
         self.create_subscription(Float64MultiArray, "controller_state", self.on_state,
                                  QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000,
                                             reliability=ReliabilityPolicy.RELIABLE))

@@ -16,7 +16,6 @@ code 2, a message naming the problem) if it leaves them.
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 from rclpy.node import Node

@@ -40,7 +40,7 @@ not the inverse of its own 4.60); we use the inverse of 4.60.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
@@ -49,6 +49,9 @@ from .base import BAD_INPUT, ConfigError, KinematicsResult, ModelInputError, Pos
 from .friction import friction_coeffs, friction_kernel
 from .layout import CHI, CHID, CS, JA as JA_, JAI, MARG, MS, Q, QD, RHO, RHOD, SD, SS, make_offsets, mat, vec
 from .projection import project
+from .util import coulomb_sign, params_from_dict
+from .util import finite as _finite
+from .util import wrap_angle as _wrap
 
 # status codes of the kernels
 OK = 0
@@ -103,14 +106,7 @@ class FiveBarParams:
 
     @classmethod
     def from_dict(cls, d: dict | None) -> "FiveBarParams":
-        d = dict(d or {})
-        names = {f.name for f in fields(cls)}
-        unknown = set(d) - names
-        if unknown:
-            raise ConfigError(f"fivebar model: unknown keys {sorted(unknown)}")
-        p = cls(**d)
-        p.validate()
-        return p
+        return params_from_dict(cls, d, "fivebar model")
 
     def validate(self) -> None:
         for name in ("l0", "l1", "l2", "l3", "l4", "lc1", "lc2", "lc3", "lc4",
@@ -151,11 +147,6 @@ class FiveBarParams:
 
 
 # --------------------------------------------------------------------- kernels
-@njit(cache=True)
-def _wrap(a):
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
-
-
 @njit(cache=True)
 def _dk_point(q1, q2, sigma, g):
     """End-effector position for assembly mode sigma. Returns (code, x, y)."""
@@ -342,14 +333,6 @@ def _fill(rho, chi, vel, vel_is_joint, aux, out):
 
 
 @njit(cache=True)
-def _finite(x):
-    for i in range(x.shape[0]):
-        if not math.isfinite(x[i]):
-            return False
-    return True
-
-
-@njit(cache=True)
 def state_kernel(q, qd, aux, out):
     """State from measured joints in assembly mode aux[0] (layout contract)."""
     if not (_finite(q) and _finite(qd)):
@@ -494,14 +477,7 @@ def regressor_kernel(buf, off, chid_r, chidd_r, aux, coulomb_eps):
         fz_b = a[iq] + a[ib]
         fx_q = 2.0 * cb * a[iq] + cb * a[ib] - sb * bdi * v[iq] - sb * (qdi + bdi) * v[ib]
         fx_b = cb * a[iq] + sb * qdi * v[iq]          # xi_i
-        if coulomb_eps > 0.0:
-            sg = math.tanh(qdi / coulomb_eps)
-        elif qdi > 0.0:
-            sg = 1.0
-        elif qdi < 0.0:
-            sg = -1.0
-        else:
-            sg = 0.0
+        sg = coulomb_sign(qdi, coulomb_eps)
         for r in range(2):
             Y[r, 0 + leg] = S[iq, r] * fd_q
             Y[r, 2 + leg] = S[iq, r] * fz_q + S[ib, r] * fz_b

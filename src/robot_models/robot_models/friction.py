@@ -13,11 +13,10 @@ sign(0) = 0.
 """
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from ._jit import njit
+from .util import coulomb_sign
 
 
 @njit(cache=True)
@@ -32,15 +31,7 @@ def friction_kernel(qd, coeffs, smooth):
         else:
             fv = coeffs[i, 1]
             fc = coeffs[i, 3]
-        if smooth > 0.0:
-            sg = math.tanh(v / smooth)
-        elif v > 0.0:
-            sg = 1.0
-        elif v < 0.0:
-            sg = -1.0
-        else:
-            sg = 0.0
-        out[i] = fv * v + fc * sg
+        out[i] = fv * v + fc * coulomb_sign(v, smooth)
     return out
 
 

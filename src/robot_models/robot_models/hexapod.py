@@ -111,6 +111,8 @@ from .base import BAD_INPUT, ConfigError, KinematicsResult, ModelInputError, Pos
 from .friction import friction_coeffs, friction_kernel
 from .layout import CHI, CHID, CS, GS, JA as JA_, JAI, MARG, MS, Q, QD, RHO, RHOD, SD, SS, make_offsets, mat, vec
 from .projection import project, solve_small
+from .util import check_keys
+from .util import finite as _finite
 
 # ----------------------------------------------------------------- status codes
 OK = 0
@@ -160,14 +162,6 @@ OFF = make_offsets(6, 9, len(MARGIN_NAMES))
 
 
 # ======================================================================= kernels
-@njit(cache=True)
-def _finite(x):
-    for i in range(x.shape[0]):
-        if not math.isfinite(x[i]):
-            return False
-    return True
-
-
 @njit(cache=True)
 def _legs(q, phi, p, P, N, T, sc, JP):
     """Leg-triangle geometry (eqs. 5.6-5.12) and the point Jacobians of P_i.
@@ -1121,10 +1115,7 @@ class HexapodParams:
     @classmethod
     def from_dict(cls, d: dict | None, where: str = "hexapod") -> "HexapodParams":
         d = dict(d or {})
-        names = {f.name for f in fields(cls)}
-        unknown = set(d) - names
-        if unknown:
-            raise ConfigError(f"{where}: unknown keys {sorted(unknown)}")
+        check_keys(d, cls, where)
         p = cls(**d)
         p.validate(where)
         return p
@@ -1557,7 +1548,7 @@ class Hexapod(RobotModel):
         for i in range(3):
             X, Y = _XR[i], _YR[i]
             B = -rin * Y
-            qbar, h = sc[i, 1], sc[i, 2]
+            qbar = sc[i, 1]
             alpha = math.asin(qbar / (2 * p.L))
             Rc = np.column_stack([X, N[i], T[i]])            # R_Ti Rx(phi_i)
             for side, (j, sgn) in enumerate(((2 * i, -1.0), (2 * i + 1, 1.0))):

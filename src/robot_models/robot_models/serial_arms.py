@@ -46,7 +46,7 @@ elbow = sign(sin theta3).
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
@@ -56,6 +56,9 @@ from .base import (BAD_INPUT, ConfigError, KinematicsResult, ModelInputError, Po
 from .friction import friction_coeffs, friction_kernel
 from .layout import CS, JA as JA_, JAI, MARG, MS, GS, Q, QD, RHO, RHOD, CHI, CHID, SD, SS, make_offsets, mat, vec
 from .projection import matmul, matvec, project, solve_small
+from .util import coulomb_sign, params_from_dict
+from .util import finite as _finite
+from .util import wrap_angle as _wrap
 
 # status codes of the kernels
 OK = 0
@@ -81,19 +84,6 @@ OFF3 = make_offsets(3, 3, 2)
 
 
 # ------------------------------------------------------------------ helpers
-@njit(cache=True)
-def _wrap(a):
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
-
-
-@njit(cache=True)
-def _finite(x):
-    for i in range(x.shape[0]):
-        if not math.isfinite(x[i]):
-            return False
-    return True
-
-
 def _check_number(owner: str, name: str, v, positive: bool = False) -> None:
     if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0 \
             or (positive and v <= 0):
@@ -113,14 +103,7 @@ def _check_friction(owner: str, obj, n: int) -> None:
 
 
 def _params_from_dict(cls, d, owner):
-    d = dict(d or {})
-    names = {f.name for f in fields(cls)}
-    unknown = set(d) - names
-    if unknown:
-        raise ConfigError(f"{owner} model: unknown keys {sorted(unknown)} (expected {sorted(names)})")
-    p = cls(**d)
-    p.validate()
-    return p
+    return params_from_dict(cls, d, f"{owner} model")
 
 
 def _kin_float(kin: dict, key: str, default: float, owner: str) -> float:
@@ -437,15 +420,7 @@ def s2_regressor_kernel(buf, off, chid_r, chidd_r, aux, coulomb_eps):
     Yj[1, 4] = c12
     for i in range(2):
         Yj[i, 5 + i] = qd[i]
-        if coulomb_eps > 0.0:
-            sg = math.tanh(qd[i] / coulomb_eps)
-        elif qd[i] > 0.0:
-            sg = 1.0
-        elif qd[i] < 0.0:
-            sg = -1.0
-        else:
-            sg = 0.0
-        Yj[i, 7 + i] = sg
+        Yj[i, 7 + i] = coulomb_sign(qd[i], coulomb_eps)
     Y = np.zeros((2, 9))
     for r in range(2):
         for k in range(9):

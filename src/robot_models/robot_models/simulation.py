@@ -15,7 +15,6 @@ filtered differentiation, and ``delay_samples`` samples of computation delay.
 """
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass, field
 
