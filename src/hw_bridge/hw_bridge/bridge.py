@@ -38,7 +38,7 @@ from robot_models.signal_chain import SignalChain, EncoderDecoder, VelocityEstim
 
 from . import protocol as P
 from .protocol import AxisLayout, ProtocolError
-from .rt import reduce_timer_slack, set_realtime_priority
+from .rt import name_thread, reduce_timer_slack, set_realtime_priority
 from .transport import Transport, TransportError
 
 LOG = logging.getLogger("hw_bridge.bridge")
@@ -773,6 +773,7 @@ class BridgeCore:
                 self._fault(f"internal error in the loop: {exc!r}")
 
     def _setup_thread(self):
+        name_thread("hw_bridge_loop")
         reduce_timer_slack()
         self.scheduling = set_realtime_priority(int(self.cfg.realtime_priority))
         if self.scheduling.startswith("normal ("):

@@ -46,7 +46,8 @@ from robot_models.signal_chain import SignalChain
 
 from .bridge import FAULT, ESTOP, TIMEOUT, BridgeConfig, BridgeConfigError, BridgeCore
 from .device import DEFAULT_PEAK_TIME, DEFAULT_WATCHDOG, device_from_description
-from .transport import TransportError, open_bus, parse_options
+from .simlink import SimLink
+from .transport import Transport, TransportError, open_bus, parse_options
 
 _SIM_CHANNELS = itertools.count()
 _T = Parameter.Type
@@ -61,6 +62,7 @@ class BridgeNode(Node):
         self.device = None
         self.core = None
         self.sim_channel = None
+        self.sim_link = None
         self._transports = []
         try:
             self._build()
@@ -175,6 +177,10 @@ class BridgeNode(Node):
                                       "the amplifier folds back to continuous current (0: no fold-back)",
                                       lo=0.0, hi=600.0)
         self._declare("sim.initial_q", _T.DOUBLE_ARRAY, "sim: initial joint position (default: description)")
+        sim_inline = self._declare("sim.inline", True, "sim: the emulated DAQ answers each frame in the thread "
+                                   "that sends it, over an in-process link (hw_bridge.simlink: no emulator "
+                                   "thread, no hand-offs); false: the emulator on its own thread behind "
+                                   "python-can's virtual bus")
 
         if bitrate > 0 and data_bitrate < bitrate:
             raise NodeConfigError(f"can.data_bitrate: {data_bitrate} is below can.bitrate {bitrate}")
@@ -233,7 +239,19 @@ class BridgeNode(Node):
 
         # ----------------------------------------------------------- the bus
         try:
-            if backend == "sim":
+            if backend == "sim" and sim_inline:
+                ch = self.sim_channel = f"hw_bridge-sim-{os.getpid()}-{next(_SIM_CHANNELS)}"
+                link = self.sim_link = SimLink(ch, fd)
+                dev_bus = Transport(link.daq_bus, fd=fd, bitrate=bitrate, data_bitrate=data_bitrate,
+                                    name=f"sim:{ch}")
+                self._transports.append(dev_bus)
+                self.device = device_from_description(desc, dev_bus, initial_q=q0, watchdog_timeout=sim_watchdog,
+                                                      peak_time=sim_peak_time, fd=fd)
+                self.device.serve_inline(link)
+                bus = Transport(link.bridge_bus, fd=fd, bitrate=bitrate, data_bitrate=data_bitrate,
+                                name=f"sim:{ch}")
+                self.hardware_id = f"sim (in-process link {ch})"
+            elif backend == "sim":
                 ch = self.sim_channel = f"hw_bridge-sim-{os.getpid()}-{next(_SIM_CHANNELS)}"
                 dev_bus = open_bus("virtual", ch, bitrate, fd, data_bitrate, name=f"sim:{ch}")
                 self._transports.append(dev_bus)
@@ -269,6 +287,15 @@ class BridgeNode(Node):
         self.core = BridgeCore(cfg, bus, on_sample=self._publish_sample, stamp0_ns=stamp0,
                                on_event=lambda level, text: self._events.append((level, text)))
         self.core.start()
+
+    def open_sim_bus(self) -> Transport:
+        """``backend:=sim``: another node on the bus between the bridge and the emulator
+        (it sees their frames and may send its own); the caller shuts it down."""
+        if self.sim_link is not None:
+            return Transport(self.sim_link.open_node(), fd=self.sim_link.fd, name=f"sim:{self.sim_channel}")
+        if self.sim_channel is None:
+            raise RuntimeError("open_sim_bus: the hardware backend has no simulated bus")
+        return open_bus("virtual", self.sim_channel, fd=self.core.cfg.fd)
 
     def _calibrated_chain(self, chain: SignalChain, names) -> SignalChain:
         n = chain.n

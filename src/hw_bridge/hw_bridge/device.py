@@ -38,7 +38,7 @@ from robot_models.simulation import Plant, PlantError
 
 from . import protocol as P
 from .protocol import AxisLayout, ProtocolError
-from .rt import reduce_timer_slack, set_realtime_priority
+from .rt import name_thread, reduce_timer_slack, set_realtime_priority
 from .transport import Transport, TransportError
 
 LOG = logging.getLogger("hw_bridge.device")
@@ -138,6 +138,7 @@ class EmulatedDevice:
             for f in layout.commands:
                 self._handlers[f.codec.frame_id] = self._on_command
         self._thread: threading.Thread | None = None
+        self._link = None
         self._stop = threading.Event()
         self.scheduling = "not started"
         # load the compiled chain kernels before the first frame arrives
@@ -438,6 +439,8 @@ class EmulatedDevice:
 
         ``priority`` > 0: SCHED_FIFO for the serving thread (the emulated hardware
         must answer a SYNC within the period, like the real DAQ does)."""
+        if threading.current_thread() is not threading.main_thread():
+            name_thread("sim_device")
         reduce_timer_slack()
         self.scheduling = set_realtime_priority(priority)
         while not stop.is_set():
@@ -464,9 +467,51 @@ class EmulatedDevice:
             self._thread.start()
         return self
 
+    def serve_inline(self, link) -> "EmulatedDevice":
+        """Answer the frames of a :class:`hw_bridge.simlink.SimLink` in the threads that
+        send them (no serving thread; ``transport`` must be the link's DAQ end).
+
+        Frame-driven work then costs no thread hand-off.  The time-driven work (the
+        watchdog, the 10 Hz DEVICE_STATUS) runs at every frame as before and, for the
+        times no frame arrives, from a housekeeping thread that wakes only when
+        something falls due.  A watchdog trip noticed late is exact all the same: the
+        plant is integrated under the old output up to the trip time
+        (:meth:`_check_watchdog`), and with zero output from there."""
+        if self._thread is None:
+            self._stop.clear()
+            self._link = link
+            link.serve(self.handle)
+            self._thread = threading.Thread(target=self._housekeeping, args=(self._stop,),
+                                            name=f"{self.name} housekeeping", daemon=True)
+            self._thread.start()
+        return self
+
+    def _next_due(self, now: float) -> float:
+        """Seconds until the next time-driven event (status frame, watchdog trip)."""
+        with self._lock:
+            due = self._last_status + self.status_period
+            if self.state == P.DEV_ENABLED and not self.lockstep:
+                due = min(due, self._last_cmd_time + self.watchdog_timeout)
+        return due - now
+
+    def _housekeeping(self, stop: threading.Event) -> None:
+        name_thread("sim_device_hk")
+        while True:
+            # at least 1 ms: a running bridge keeps moving the due times (each frame
+            # does the same checks), so this thread mostly wakes to find nothing due
+            delay = self._next_due(self._clock())
+            if stop.wait(min(max(delay, 1e-3), self.status_period)):
+                break
+            self.poll()
+
     def stop(self, shutdown_transport: bool = True) -> None:
-        """Stop the thread (if started) and shut the transport down; safe twice."""
+        """Stop the thread (if started) and shut the transport down; safe twice.
+        Served inline, the link stops calling this DAQ (its frames are then lost)."""
         self._stop.set()
+        link = getattr(self, "_link", None)
+        if link is not None:
+            link.serve(None)
+            self._link = None
         if self._thread is not None:
             self._thread.join(timeout=2.0)
             self._thread = None

@@ -7,6 +7,8 @@ warning), as ros2_control's controller manager does.
 * :func:`reduce_timer_slack` - 1 ns timer slack for the calling thread: a
   ``time.sleep`` then overshoots by ~10 us instead of the default 50-80 us
   (measured on this project's 2-core machines).
+* :func:`name_thread` - the kernel's name of the calling thread (``top -H``,
+  ``ps -L``, ``/proc/PID/task/*/comm``), so that per-thread CPU use can be read.
 * :func:`set_realtime_priority` - SCHED_FIFO for the calling thread.  Needs
   CAP_SYS_NICE or an rtprio limit (``/etc/security/limits.conf``:
   ``@realtime - rtprio 99``).  Measured on a loaded 2-core machine (load 3, other
@@ -17,6 +19,7 @@ from __future__ import annotations
 import ctypes
 import os
 
+_PR_SET_NAME = 15
 _PR_SET_TIMERSLACK = 29
 
 
@@ -24,6 +27,15 @@ def reduce_timer_slack() -> bool:
     try:
         libc = ctypes.CDLL(None, use_errno=True)
         return libc.prctl(_PR_SET_TIMERSLACK, 1, 0, 0, 0) == 0
+    except (OSError, AttributeError):
+        return False
+
+
+def name_thread(name: str) -> bool:
+    """Set the calling thread's kernel name (at most 15 bytes are kept)."""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        return libc.prctl(_PR_SET_NAME, ctypes.c_char_p(name.encode()[:15]), 0, 0, 0) == 0
     except (OSError, AttributeError):
         return False
 

@@ -16,7 +16,8 @@ from robot_models.description import load_description
 from hw_bridge.bridge import BridgeConfig, BridgeCore
 from hw_bridge.device import device_from_description
 from hw_bridge.testing import six_axis_device
-from hw_bridge.transport import open_bus
+from hw_bridge.simlink import SimLink
+from hw_bridge.transport import Transport, open_bus
 
 _channels = itertools.count()
 
@@ -41,10 +42,16 @@ def make_pair(channel, fivebar):
     made = []
 
     def factory(robot="fivebar", start=True, run_loop=True, clock_ns=None, on_sample=None,
-                device_kw=None, stamp0_ns=0, **cfg_kw):
+                device_kw=None, stamp0_ns=0, link="virtual", **cfg_kw):
+        """``link``: "virtual" (python-can's bus, the DAQ on its own thread) or "inline"
+        (hw_bridge.simlink, the DAQ answering in the sender's thread, as backend:=sim)."""
         device_kw = dict(device_kw or {})
         fd = cfg_kw.get("fd", False)
-        dev_bus = open_bus("virtual", channel, fd=fd)
+        if link == "inline":
+            sim = SimLink(channel, fd)
+            dev_bus = Transport(sim.daq_bus, fd=fd)
+        else:
+            dev_bus = open_bus("virtual", channel, fd=fd)
         if robot == "fivebar":
             dev = device_from_description(fivebar, dev_bus, fd=fd, **device_kw)
             chain, home, names = fivebar.chain, fivebar.model.home(), fivebar.model.joint_names
@@ -53,11 +60,18 @@ def make_pair(channel, fivebar):
             dev, chain, home = six_axis_device(dev_bus, fd=fd, **device_kw)
             names = tuple(f"q{i + 1}" for i in range(6))
         cfg = BridgeConfig(chain=chain, home=home, joint_names=names, **cfg_kw)
-        sniffer = open_bus("virtual", channel, fd=fd)
-        bus = open_bus("virtual", channel, fd=fd)
+        if link == "inline":
+            sniffer = Transport(sim.open_node(), fd=fd)
+            bus = Transport(sim.bridge_bus, fd=fd)
+        else:
+            sniffer = open_bus("virtual", channel, fd=fd)
+            bus = open_bus("virtual", channel, fd=fd)
         kwargs = {} if clock_ns is None else {"clock_ns": clock_ns}
         core = BridgeCore(cfg, bus, on_sample=on_sample, stamp0_ns=stamp0_ns, **kwargs)
-        dev.start()
+        if link == "inline":
+            dev.serve_inline(sim)
+        else:
+            dev.start()
         made.append((core, dev, sniffer))
         if start:
             core.start(run_loop=run_loop)

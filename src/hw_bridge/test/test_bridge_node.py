@@ -156,9 +156,11 @@ def test_lockstep_through_dds_reproduces_the_reference_exactly(fivebar):
         plant.step(applied, DT)
 
 
-def test_realtime_node_services_diagnostics_and_rejections(fivebar):
+@pytest.mark.parametrize("inline", [True, False], ids=["inline_link", "virtual_bus"])
+def test_realtime_node_services_diagnostics_and_rejections(fivebar, inline):
     node, ns = bridge(command_timeout=0.5, diagnostics_rate=20.0, feedback_loss_limit=100000,
-                      sim__watchdog_timeout=5.0)
+                      sim__watchdog_timeout=5.0, sim__inline=inline)
+    assert (node.sim_link is not None) == inline
     assert not node.reliable and node.core.cfg.auto_enable          # sim: enabled by default
     target = fivebar.model.home() + np.array([0.05, -0.05])
 
@@ -203,7 +205,7 @@ def test_realtime_node_services_diagnostics_and_rejections(fivebar):
         assert r.success and "was estop" in r.message
         assert wait_for(lambda: node.device.effort.any(), 10)
         # a frame nobody should send: fault, ERROR diagnostics, zero output; nothing crashes
-        with open_bus("virtual", node.sim_channel) as intruder:
+        with node.open_sim_bus() as intruder:
             intruder.send(can.Message(arbitration_id=0x321, data=b"\x00", is_extended_id=False))
         assert wait_for(lambda: node.core.state_name == "fault", 10)
         assert wait_for(lambda: ctl.last_diag(name)[0].level == DiagnosticStatus.ERROR, 10)

@@ -1,11 +1,13 @@
 """Lockstep through the whole CAN chain is the in-process simulation, number for number.
 
-Bridge core + emulated DAQ on a virtual bus, the command computed in the sample
-callback.  Reference: the same kernels in :mod:`robot_models.engine`'s order
+Bridge core + emulated DAQ, the command computed in the sample callback; every test
+runs over python-can's virtual bus (the DAQ on its own thread) and over the inline
+link of ``backend:=sim`` (hw_bridge.simlink: the DAQ answering in the sender's thread).  Reference: the same kernels in :mod:`robot_models.engine`'s order
 (counts of the plant at sample k -> decode -> velocity filter -> command -> DAC
 codes -> device effort -> plant advances dt).  Same arithmetic in the same order,
 so the tolerance is zero: the numbers must be identical.
 """
+import functools
 import threading
 
 import numpy as np
@@ -20,6 +22,11 @@ from hw_bridge import protocol as P
 from hw_bridge.testing import DecoupledAxesPlant, drain
 
 DT = 1e-3
+
+
+@pytest.fixture(params=["virtual", "inline"])
+def pair(request, make_pair):
+    return functools.partial(make_pair, link=request.param)
 
 
 def run_lockstep(core_factory, steps, effort_of, **kw):
@@ -63,9 +70,9 @@ def fivebar_profile(k):
     return np.array([0.12 * np.sin(2 * np.pi * 2 * t) + 0.04, -0.09 * np.cos(2 * np.pi * 3 * t)])
 
 
-def test_open_loop_profile_moves_the_fivebar_as_the_plant_predicts(make_pair, fivebar):
+def test_open_loop_profile_moves_the_fivebar_as_the_plant_predicts(pair, fivebar):
     steps = 400
-    core, dev, sniffer, samples = run_lockstep(make_pair, steps, lambda k, s: fivebar_profile(k))
+    core, dev, sniffer, samples = run_lockstep(pair, steps, lambda k, s: fivebar_profile(k))
     sim = fivebar.simulation
     plant = Plant(fivebar.model, fivebar.initial_q, coulomb_smoothing=sim["coulomb_smoothing"],
                   substeps=sim["substeps"])
@@ -100,7 +107,7 @@ def test_open_loop_profile_moves_the_fivebar_as_the_plant_predicts(make_pair, fi
         ideal.step(fivebar_profile(s.k), DT)
 
 
-def test_lockstep_with_a_controller_reproduces_the_engine_exactly(make_pair, fivebar):
+def test_lockstep_with_a_controller_reproduces_the_engine_exactly(pair, fivebar):
     """The ROS-free core in lockstep + a PD controller in the sample callback gives the
     same command at every sample as robot_models.engine with the chain and delay 0."""
     model = fivebar.model
@@ -121,7 +128,7 @@ def test_lockstep_with_a_controller_reproduces_the_engine_exactly(make_pair, fiv
         commanded.append(out.tau.copy())
         return out.tau
 
-    core, dev, sniffer, samples = run_lockstep(make_pair, steps + 1, control, joint_limits=None)
+    core, dev, sniffer, samples = run_lockstep(pair, steps + 1, control, joint_limits=None)
     tau = np.array(commanded[:steps])
     np.testing.assert_array_equal(tau, rec.tau_cmd)
     chi = np.array([model.state_from_joints(s.position, s.velocity).chi for s in samples[:steps]])
@@ -137,9 +144,9 @@ def six_profile(k):
 
 
 @pytest.mark.parametrize("fd", [False, True])
-def test_six_axes_lockstep_classic_and_fd(make_pair, fd):
+def test_six_axes_lockstep_classic_and_fd(pair, fd):
     steps = 300
-    core, dev, sniffer, samples = run_lockstep(make_pair, steps, lambda k, s: six_profile(k), robot=6, fd=fd)
+    core, dev, sniffer, samples = run_lockstep(pair, steps, lambda k, s: six_profile(k), robot=6, fd=fd)
     chain, home = dev.chain, dev.home
     plant = DecoupledAxesPlant(np.full(6, 2.0), np.full(6, 40.0), home)
     ref = open_loop_reference(chain, plant, home, 0.0, steps, six_profile)
@@ -156,9 +163,9 @@ def test_six_axes_lockstep_classic_and_fd(make_pair, fd):
     assert not ({f.codec.frame_id for f in other.commands + other.feedback} & ids)
 
 
-def test_lockstep_holds_sample_zero_until_the_first_command(make_pair):
+def test_lockstep_holds_sample_zero_until_the_first_command(pair):
     published = []
-    core, dev, sniffer = make_pair(robot=6, lockstep=True, auto_enable=True, lockstep_timeout=0.02,
+    core, dev, sniffer = pair(robot=6, lockstep=True, auto_enable=True, lockstep_timeout=0.02,
                                    on_sample=published.append)
     import time
     for _ in range(500):
@@ -175,9 +182,9 @@ def test_lockstep_holds_sample_zero_until_the_first_command(make_pair):
     assert any(s.k == 1 for s in published)
 
 
-def test_lockstep_ignores_commands_for_other_samples_and_times_out(make_pair):
+def test_lockstep_ignores_commands_for_other_samples_and_times_out(pair):
     published = []
-    core, dev, sniffer = make_pair(robot=6, lockstep=True, auto_enable=True, lockstep_timeout=0.05,
+    core, dev, sniffer = pair(robot=6, lockstep=True, auto_enable=True, lockstep_timeout=0.05,
                                    on_sample=published.append)
     import time
     for _ in range(300):
