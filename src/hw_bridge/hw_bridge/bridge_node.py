@@ -23,6 +23,7 @@ from __future__ import annotations
 import collections
 import dataclasses
 import itertools
+import math
 import os
 import sys
 
@@ -34,16 +35,18 @@ from rclpy.exceptions import ParameterException, ParameterUninitializedException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile
+from rclpy.serialization import deserialize_message
 from std_msgs.msg import Float64MultiArray
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from pose_control.messages import effort_codec, joint_state
+from pose_control.messages import STAMP_WORDS, effort_codec, joint_state
 from pose_control.node_main import NodeConfigError, run, stream_qos
 from robot_models.base import ConfigError
 from robot_models.description import load_description
 from robot_models.signal_chain import SignalChain
 
+from .cdr import JointStateWriter, parse_float64_multiarray
 from .bridge import FAULT, ESTOP, TIMEOUT, BridgeConfig, BridgeConfigError, BridgeCore
 from .device import DEFAULT_PEAK_TIME, DEFAULT_WATCHDOG, device_from_description
 from .simlink import SimLink
@@ -271,8 +274,15 @@ class BridgeNode(Node):
         qos = stream_qos(self.reliable)
         self._codec = effort_codec(names, model.effort_units)
         self._js_pub = self.create_publisher(JointState, "joint_states", qos)
+        # the 1 kHz messages in their serialized form (hw_bridge.cdr), where the
+        # middleware's encoding is the one the writer checked; message objects otherwise
+        self._js_writer = JointStateWriter(names)
+        self._js_msg = None
+        if not self._js_writer.usable:
+            self.get_logger().info(f"joint_states: publishing message objects ({self._js_writer.why_not})")
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", QoSProfile(depth=10))
-        self._sub = self.create_subscription(Float64MultiArray, "effort_command", self._on_command, qos)
+        self._n_words = 2 + n
+        self._sub = self.create_subscription(Float64MultiArray, "effort_command", self._on_command_raw, qos, raw=True)
         self._srv_enable = self.create_service(Trigger, "enable", self._on_enable)
         self._srv_estop = self.create_service(Trigger, "estop", self._on_estop)
         self._diag_timer = self.create_timer(1.0 / diag_rate, self._publish_diagnostics)
@@ -327,17 +337,55 @@ class BridgeNode(Node):
     # ============================================================ callbacks
     def _publish_sample(self, s) -> None:
         try:
-            self._js_pub.publish(joint_state(s.stamp_ns, self.joint_names, s.position, s.velocity, s.effort))
+            if self._js_writer.usable:
+                self._js_pub.publish(self._js_writer.fill(s.stamp_ns, s.position, s.velocity, s.effort))
+            else:
+                self._js_msg = joint_state(s.stamp_ns, self.joint_names, s.position, s.velocity, s.effort,
+                                           msg=self._js_msg)
+                self._js_pub.publish(self._js_msg)
         except Exception as exc:  # noqa: BLE001 - e.g. the context shutting down under the loop thread
             if rclpy.ok():
                 self.get_logger().error(f"joint_states publish failed: {exc}", throttle_duration_sec=1.0)
 
+    def _on_command_raw(self, raw: bytes) -> None:
+        """effort_command as received (serialized): the common little-endian form is read
+        in place (hw_bridge.cdr); anything else goes through rclpy's deserializer."""
+        parsed = parse_float64_multiarray(raw)
+        if parsed is None:
+            try:
+                msg = deserialize_message(raw, Float64MultiArray)
+            except Exception as exc:  # noqa: BLE001 - bytes rclpy cannot read either
+                self._command_rejected(f"layout: message cannot be deserialized ({exc})")
+                return
+            self._on_command(msg)
+            return
+        data_offset, data = parsed
+        if data.shape[0] != self._n_words:
+            self._command_rejected(f"wrong length {data.shape[0]}, expected {self._n_words}")
+            return
+        if data_offset != STAMP_WORDS:
+            self._command_rejected(f"layout.data_offset {data_offset}, expected {STAMP_WORDS}")
+            return
+        sec, nsec = float(data[0]), float(data[1])
+        if not (math.isfinite(sec) and math.isfinite(nsec)) or sec < 0 or not (0 <= nsec < 1e9) \
+                or sec != int(sec) or nsec != int(nsec):
+            self._command_rejected(f"invalid stamp words ({sec!r}, {nsec!r})")
+            return
+        # NaN/Inf in the payload: the core rejects and counts it (nonfinite)
+        self._submit(int(sec) * 1_000_000_000 + int(nsec), data[STAMP_WORDS:])
+
     def _on_command(self, msg: Float64MultiArray) -> None:
         stamp, payload, reason = self._codec.decode(msg)
         if stamp is None:
-            self.core.reject(reason)
-            self.get_logger().warning(f"effort_command rejected: {reason}", throttle_duration_sec=1.0)
+            self._command_rejected(reason)
             return
+        self._submit(stamp, payload)
+
+    def _command_rejected(self, reason: str) -> None:
+        self.core.reject(reason)
+        self.get_logger().warning(f"effort_command rejected: {reason}", throttle_duration_sec=1.0)
+
+    def _submit(self, stamp: int, payload) -> None:
         why = self.core.submit(stamp, payload)
         if why:
             self.get_logger().warning(f"effort_command: {why}", throttle_duration_sec=1.0)

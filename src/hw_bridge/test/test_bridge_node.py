@@ -187,6 +187,10 @@ def test_realtime_node_services_diagnostics_and_rejections(fivebar, inline):
         assert wait_for(lambda: ctl.pub.publish(bad) or node.core.snapshot()["rejected"]["nonfinite"] >= 1, 10)
         assert wait_for(lambda: ctl.pub.publish(short) or node.core.snapshot()["rejected"]["length"] >= 1, 10)
         assert wait_for(lambda: ctl.last_diag(name)[1].get("rejected_nonfinite", "0") != "0", 10)
+        # bytes that are no Float64MultiArray: rclpy's deserializer has the last word; rejected
+        layout_rejections = node.core.snapshot()["rejected"]["layout"]
+        node._on_command_raw(b"\x00\x01\x00\x00\xff\xff\xff\x7f")
+        assert node.core.snapshot()["rejected"]["layout"] == layout_rejections + 1
         st, values = ctl.last_diag(name)
         assert st.level == DiagnosticStatus.OK and values["state"] == "enabled"
         for key in ("loop_period_p50_us", "loop_period_p99_us", "loop_period_max_us", "missed_deadlines",

@@ -1,0 +1,170 @@
+"""The bridge's two 1 kHz messages in their serialized (CDR) form, without message objects.
+
+Why (docs/PERFORMANCE.md): building a ``sensor_msgs/JointState`` and publishing it
+costs ~100 us of CPU right after the loop's 1 ms sleep on this project's machines,
+publishing the same message as bytes ~55 us; on the command side, rclpy's conversion
+of a received ``Float64MultiArray`` into Python objects (its layout included) costs
+~95 us, parsing the bytes ~10 us.
+
+* :class:`JointStateWriter` keeps the serialized JointState of the bridge's joints
+  in a buffer and writes the stamp and the 3 n doubles into it at fixed offsets
+  (``publisher.publish(bytes)`` sends serialized messages as they are).  At
+  construction it checks its bytes against the middleware's own serialization
+  (:func:`rclpy.serialization.serialize_message` of the same message, byte for byte
+  up to the padding, which CDR leaves unspecified); where they differ (another
+  middleware, another encoding) :attr:`JointStateWriter.usable` is false and the
+  node publishes message objects as before.
+* :func:`parse_float64_multiarray` reads a little-endian CDR ``std_msgs/Float64MultiArray``
+  (the layout is walked over, ``data_offset`` and ``data`` read) and returns None for
+  anything else, which the node then hands to rclpy's deserializer.
+
+Encoding (OMG CDR, XCDR1 as ROS 2's rmw_fastrtps uses for these types): a 4-byte
+encapsulation header (``00 01`` = little-endian CDR, 2 option bytes), then the
+fields, each aligned to its size relative to the end of the header; a string is a
+uint32 length (with its NUL) and the bytes with the NUL; a sequence a uint32 count
+and its elements.
+"""
+from __future__ import annotations
+
+import struct
+
+import numpy as np
+
+CDR_LE = b"\x00\x01"
+_U32 = struct.Struct("<I")
+_STAMP = struct.Struct("<iI")
+
+
+def _align(off: int, n: int) -> int:
+    return (off + n - 1) // n * n
+
+
+class JointStateWriter:
+    """Serialized ``sensor_msgs/JointState`` with fixed joint names (empty ``frame_id``).
+
+    ``fill(stamp_ns, position, velocity, effort)`` returns the message as bytes;
+    ``position``/``velocity``/``effort`` are sequences of ``n`` floats."""
+
+    def __init__(self, names):
+        self.names = tuple(str(x) for x in names)
+        self.n = n = len(self.names)
+        body = bytearray()
+
+        def pad(k):
+            body.extend(b"\x00" * (_align(len(body), k) - len(body)))
+
+        body += _STAMP.pack(0, 0)
+        body += _U32.pack(1) + b"\x00"                   # frame_id = ""
+        pad(4)
+        body += _U32.pack(n)
+        for name in self.names:
+            raw = name.encode("utf-8") + b"\x00"
+            pad(4)
+            body += _U32.pack(len(raw)) + raw
+        offsets = []
+        for _ in range(3):
+            pad(4)
+            body += _U32.pack(n)
+            pad(8)
+            offsets.append(4 + len(body))
+            body += b"\x00" * (8 * n)
+        self._buf = bytearray(CDR_LE + b"\x00\x00" + bytes(body))
+        self._stamp_off = 4
+        self._views = [np.frombuffer(self._buf, dtype="<f8", count=n, offset=o) for o in offsets]
+        self.usable, self.why_not = self._check()
+
+    def fill(self, stamp_ns: int, position, velocity, effort) -> bytes:
+        sec, nsec = divmod(stamp_ns, 1_000_000_000)
+        _STAMP.pack_into(self._buf, self._stamp_off, sec, nsec)
+        p, v, e = self._views
+        p[:] = position
+        v[:] = velocity
+        e[:] = effort
+        return bytes(self._buf)
+
+    def _check(self) -> tuple[bool, str]:
+        """Do these bytes read as the message, and does the middleware write the same?"""
+        try:
+            from rclpy.serialization import deserialize_message, serialize_message
+            from sensor_msgs.msg import JointState
+        except ImportError as exc:  # pragma: no cover - the node always has rclpy
+            return False, f"rclpy not importable: {exc}"
+        n = self.n
+        pos = np.arange(1, n + 1) * 0.5
+        vel = -np.arange(1, n + 1) * 0.25
+        eff = np.arange(1, n + 1) * 1.0e-3
+        stamp = 1_700_000_123_456_789_012
+        mine = self.fill(stamp, pos, vel, eff)
+        ref = JointState()
+        ref.header.stamp.sec, ref.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
+        ref.name = list(self.names)
+        ref.position, ref.velocity, ref.effort = pos.tolist(), vel.tolist(), eff.tolist()
+        try:
+            theirs = serialize_message(ref)
+            back = deserialize_message(mine, JointState)
+        except Exception as exc:  # noqa: BLE001 - any failure means: do not use the fast path
+            return False, f"serialization check failed: {exc!r}"
+        if len(theirs) != len(mine) or theirs[:4] != mine[:4]:
+            return False, f"the middleware writes {len(theirs)} bytes with header {theirs[:4].hex()}"
+        # equal up to the padding bytes, whose content CDR leaves open
+        pads = self._padding_mask()
+        if any(a != b for a, b, is_pad in zip(theirs, mine, pads) if not is_pad):
+            return False, "the middleware's serialization differs"
+        if (list(back.name) != list(self.names) or list(back.position) != pos.tolist()
+                or list(back.velocity) != vel.tolist() or list(back.effort) != eff.tolist()
+                or (back.header.stamp.sec, back.header.stamp.nanosec) != divmod(stamp, 1_000_000_000)):
+            return False, "the bytes do not read back as the message"
+        return True, ""
+
+    def _padding_mask(self) -> list[bool]:
+        """True at the padding bytes of the buffer."""
+        mask = [False] * len(self._buf)
+        off = 4 + 8 + 4 + 1                                   # header, stamp, frame_id
+        marks = []
+
+        def pad(k, off):
+            end = 4 + _align(off - 4, k)
+            marks.extend(range(off, end))
+            return end
+
+        off = pad(4, off) + 4
+        for name in self.names:
+            off = pad(4, off)
+            off += 4 + len(name.encode("utf-8")) + 1
+        for _ in range(3):
+            off = pad(4, off) + 4
+            off = pad(8, off) + 8 * self.n
+        for i in marks:
+            mask[i] = True
+        return mask
+
+
+def parse_float64_multiarray(raw: bytes):
+    """(data_offset, data as a float64 array) of a little-endian CDR
+    ``std_msgs/Float64MultiArray``, or None when the bytes are not that simple form
+    (another encoding, or malformed): the caller then deserializes them with rclpy,
+    which reports what is wrong."""
+    try:
+        if raw[:2] != CDR_LE:
+            return None
+        end = len(raw)
+        off = 4
+        (ndim,) = _U32.unpack_from(raw, off)
+        off += 4
+        if ndim > 64:
+            return None
+        for _ in range(ndim):
+            off = 4 + _align(off - 4, 4)
+            (slen,) = _U32.unpack_from(raw, off)
+            off += 4 + slen                                # label (with its NUL)
+            off = 4 + _align(off - 4, 4) + 8               # size, stride
+        off = 4 + _align(off - 4, 4)
+        data_offset, count = struct.unpack_from("<II", raw, off)
+        off += 8
+        if count:
+            off = 4 + _align(off - 4, 8)
+        if off + 8 * count > end:
+            return None
+        return data_offset, np.frombuffer(raw, dtype="<f8", count=count, offset=off)
+    except (struct.error, ValueError, IndexError):
+        return None

@@ -1,0 +1,74 @@
+"""hw_bridge.cdr against rclpy's own serialization: the JointState the bridge writes
+as bytes is the message rclpy writes, and the Float64MultiArray reader returns what
+rclpy reads."""
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+pytest.importorskip("rclpy")
+from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout  # noqa: E402
+
+from hw_bridge.cdr import JointStateWriter, parse_float64_multiarray  # noqa: E402
+
+finite = st.floats(allow_nan=False, allow_infinity=False, width=64)
+names = st.lists(st.text(alphabet="abcdefghijklmnopqrstuvwxyz_0123456789", min_size=1, max_size=12),
+                 min_size=1, max_size=6, unique=True)
+
+
+@settings(max_examples=60, deadline=None)
+@given(names=names, data=st.data())
+def test_joint_state_bytes_read_back_as_the_message(names, data):
+    n = len(names)
+    w = JointStateWriter(names)
+    assert w.usable, w.why_not
+    pos, vel, eff = (data.draw(st.lists(finite, min_size=n, max_size=n)) for _ in range(3))
+    stamp = data.draw(st.integers(0, (2 ** 31 - 1) * 10 ** 9))
+    raw = w.fill(stamp, np.array(pos), vel, eff)
+    assert isinstance(raw, bytes)
+    msg = deserialize_message(raw, JointState)
+    assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == divmod(stamp, 10 ** 9)
+    assert msg.header.frame_id == "" and list(msg.name) == names
+    assert list(msg.position) == pos and list(msg.velocity) == vel and list(msg.effort) == eff
+    # rclpy writes the same bytes (padding aside, which CDR leaves open)
+    ref = JointState(name=names, position=pos, velocity=vel, effort=eff)
+    ref.header.stamp.sec, ref.header.stamp.nanosec = divmod(stamp, 10 ** 9)
+    theirs = serialize_message(ref)
+    mask = w._padding_mask()
+    assert len(theirs) == len(raw)
+    assert [b for b, p in zip(theirs, mask) if not p] == [b for b, p in zip(raw, mask) if not p]
+
+
+def test_the_writer_keeps_no_state_between_samples():
+    w = JointStateWriter(["a", "b"])
+    first = w.fill(5, [1.0, 2.0], [3.0, 4.0], [5.0, 6.0])
+    w.fill(7, [9.0, 9.0], [9.0, 9.0], [9.0, 9.0])
+    assert w.fill(5, [1.0, 2.0], [3.0, 4.0], [5.0, 6.0]) == first
+
+
+labels = st.text(max_size=40)
+
+
+@settings(max_examples=80, deadline=None)
+@given(dims=st.lists(st.tuples(labels, st.integers(0, 2 ** 32 - 1), st.integers(0, 2 ** 32 - 1)), max_size=4),
+       offset=st.integers(0, 2 ** 32 - 1), values=st.lists(st.floats(width=64), max_size=12))
+def test_float64_multiarray_reads_as_rclpy_reads_it(dims, offset, values):
+    msg = Float64MultiArray(layout=MultiArrayLayout(
+        dim=[MultiArrayDimension(label=lab, size=a, stride=b) for lab, a, b in dims], data_offset=offset),
+        data=values)
+    raw = serialize_message(msg)
+    got = parse_float64_multiarray(raw)
+    assert got is not None
+    data_offset, data = got
+    assert data_offset == offset
+    np.testing.assert_array_equal(data, np.array(values, dtype=float))
+
+
+def test_float64_multiarray_reader_declines_what_it_does_not_know():
+    raw = serialize_message(Float64MultiArray(data=[1.0, 2.0, 3.0]))
+    assert parse_float64_multiarray(raw)[1].tolist() == [1.0, 2.0, 3.0]
+    assert parse_float64_multiarray(b"\x00\x00" + raw[2:]) is None        # big-endian CDR
+    assert parse_float64_multiarray(raw[:-8]) is None                      # truncated data
+    assert parse_float64_multiarray(raw[:6]) is None
+    assert parse_float64_multiarray(b"") is None
