@@ -7,8 +7,10 @@ reads it with ``cantools`` at import and derives everything else from it:
   signals of the protocol are little-endian integers with scale 1, so a frame is
   one little-endian integer and each signal a bit field of it; encoding and
   decoding are a few shifts and masks (about 1 us, against 6-17 us for
-  ``cantools``).  ``test_protocol.py`` checks that both agree on random values and
-  random bytes.
+  ``cantools``), generated at import as one straight-line Python function per
+  frame (no loop over the signals: every bytecode counts right after the bridge's
+  1 ms sleep).  ``test_protocol.py`` checks that they agree with cantools on random
+  values and random bytes.
 * :class:`AxisLayout` - which frames carry which axes for ``n`` axes, classic or
   CAN FD: the axis of a signal is the number in its name (``dac_3``, ``count_3``,
   ``ilim_3``), so adding frames to the DBC extends the axis count without code.
@@ -51,15 +53,15 @@ DAQ = "DAQ"
 class FrameCodec:
     """Precompiled bit-field codec of one DBC message, on raw integer signal values.
 
-    ``signals`` is the DBC's signal order; :meth:`encode` takes one integer per
-    signal in that order (``index[name]`` gives the position), :meth:`decode`
-    returns them.  Values outside a signal's raw range raise
-    :class:`ProtocolError` rather than wrap (a wrapped DAC word would flip the
-    sign of a torque).
+    ``signals`` is the DBC's signal order; ``encode(values) -> bytes`` takes one
+    integer per signal in that order (``index[name]`` gives the position),
+    ``decode(data) -> list`` returns them (``data`` must be ``length`` bytes).
+    Values outside a signal's raw range raise :class:`ProtocolError` rather than
+    wrap (a wrapped DAC word would flip the sign of a torque).
     """
 
     __slots__ = ("message", "name", "frame_id", "length", "is_fd", "sender", "signals", "index",
-                 "_fields", "_ranges", "cycle_time_ms")
+                 "_fields", "_ranges", "cycle_time_ms", "encode", "decode")
 
     def __init__(self, message):
         self.message = message
@@ -89,25 +91,16 @@ class FrameCodec:
         self.signals = tuple(names)
         self.index = {name: i for i, name in enumerate(names)}
 
-    def encode(self, values) -> bytes:
-        """Frame data (``length`` bytes) from raw signal values in signal order."""
+        self.encode, self.decode = _compile_codec(self)
+
+    def slow_encode(self, values) -> bytes:
+        """The reference of the generated :attr:`encode` (and the source of its errors)."""
         v = 0
         for (start, mask, _), (lo, hi), x in zip(self._fields, self._ranges, values):
             if x < lo or x > hi:
                 raise ProtocolError(f"{self.name}: value {x} outside the raw range [{lo}, {hi}]")
             v |= (x & mask) << start
         return v.to_bytes(self.length, "little")
-
-    def decode(self, data) -> list[int]:
-        """Raw signal values in signal order (data must be ``length`` bytes)."""
-        v = int.from_bytes(data, "little")
-        out = []
-        for start, mask, signed in self._fields:
-            x = (v >> start) & mask
-            if signed and x >> (signed - 1):
-                x -= 1 << signed
-            out.append(x)
-        return out
 
     def decode_dict(self, data) -> dict:
         return dict(zip(self.signals, self.decode(data)))
@@ -122,9 +115,35 @@ class FrameCodec:
                 and len(msg.data) == self.length and bool(msg.is_fd) == self.is_fd)
 
 
+def _compile_codec(codec: "FrameCodec"):
+    """Straight-line encode/decode functions for one frame's bit fields."""
+    k = len(codec._fields)
+    names = [f"v{i}" for i in range(k)]
+    checks = " or ".join(f"not {lo} <= {n} <= {hi}" for n, (lo, hi) in zip(names, codec._ranges)) or "False"
+    terms = " | ".join(f"(({n} & {mask}) << {start})" for n, (start, mask, _) in zip(names, codec._fields)) or "0"
+    unpack = (", ".join(names) + ("," if k == 1 else "") + " = values") if k else "() = tuple(values)"
+    enc = (f"def encode(values):\n"
+           f"    {unpack}\n"
+           f"    if {checks}:\n"
+           f"        return slow(values)\n"
+           f"    return ({terms}).to_bytes({codec.length}, 'little')\n")
+    fields = []
+    for start, mask, signed in codec._fields:
+        x = f"((v >> {start}) & {mask})"
+        if signed:
+            x = f"({x} - ((v >> {start + signed - 1}) & 1) * {1 << signed})"
+        fields.append(x)
+    dec = (f"def decode(data):\n"
+           f"    v = from_bytes(data, 'little')\n"
+           f"    return [{', '.join(fields)}]\n")
+    scope = {"slow": codec.slow_encode, "from_bytes": int.from_bytes}
+    exec(compile(enc + dec, f"<codec {codec.name}>", "exec"), scope)  # noqa: S102 - generated from the DBC
+    return scope["encode"], scope["decode"]
+
+
 def make_message(codec: FrameCodec, data: bytes) -> can.Message:
-    return can.Message(arbitration_id=codec.frame_id, data=data, is_extended_id=False,
-                       is_fd=codec.is_fd, bitrate_switch=codec.is_fd, check=False)
+    return can.Message(0.0, codec.frame_id, False, False, False, None, None, data, codec.is_fd, True,
+                       codec.is_fd)
 
 
 CODECS: dict[str, FrameCodec] = {m.name: FrameCodec(m) for m in DATABASE.messages}
@@ -242,46 +261,73 @@ class AxisLayout:
         self.command_index = {f.codec.frame_id: i for i, f in enumerate(cmds)}
         self.feedback_index = {f.codec.frame_id: i for i, f in enumerate(fbs)}
 
+        self._compile()
+
+    def _compile(self) -> None:
+        """Generate the per-sample functions of this layout as straight-line code
+        (the signal positions written in), bound as :meth:`command_frames`,
+        :meth:`feedback_frames`, and used by the two decoders."""
+        scope = {"make": make_message}
+        src = []
+        items = []
+        for i, f in enumerate(self.commands):
+            scope[f"c{i}"] = f.codec
+            scope[f"enc{i}"] = f.codec.encode
+            vals = ["0"] * len(f.codec.signals)
+            for a, pos in zip(f.axes, f.dac_pos):
+                vals[pos] = f"int(codes[{a}])"
+            vals[f.seq_pos] = "seq"
+            items.append(f"make(c{i}, enc{i}([{', '.join(vals)}]))")
+        src.append("def command_frames(codes, seq):\n    seq &= 255\n"
+                   f"    return [{', '.join(items)}]\n")
+        items = []
+        for i, f in enumerate(self.feedback):
+            scope[f"f{i}"] = f.codec
+            scope[f"fenc{i}"] = f.codec.encode
+            vals = ["0"] * len(f.codec.signals)
+            for a, cp, ip in zip(f.axes, f.count_pos, f.ilim_pos):
+                vals[cp] = f"int(counts[{a}])"
+                vals[ip] = f"(1 if ilim[{a}] else 0)"
+            vals[f.state_pos] = "state"
+            vals[f.stale_pos] = "st"
+            vals[f.sample_pos] = "sm"
+            items.append(f"make(f{i}, fenc{i}([{', '.join(vals)}]))")
+        src.append("def feedback_frames(counts, state, ilim, stale, sample):\n"
+                   "    st = 1 if stale else 0\n    sm = sample & 255\n"
+                   f"    return [{', '.join(items)}]\n")
+        for i, f in enumerate(self.feedback):
+            scope[f"fdec{i}"] = f.codec.decode
+            src.append(f"def decode_feedback{i}(data):\n    v = fdec{i}(data)\n"
+                       f"    return (v[{f.sample_pos}], v[{f.state_pos}], v[{f.stale_pos}], "
+                       f"[{', '.join(f'v[{p}]' for p in f.count_pos)}], "
+                       f"[{', '.join(f'v[{p}]' for p in f.ilim_pos)}])\n")
+        for i, f in enumerate(self.commands):
+            scope[f"cdec{i}"] = f.codec.decode
+            src.append(f"def decode_command{i}(data):\n    v = cdec{i}(data)\n"
+                       f"    return v[{f.seq_pos}], [{', '.join(f'v[{p}]' for p in f.dac_pos)}]\n")
+        exec(compile("".join(src), f"<layout {self.n} {'fd' if self.fd else 'classic'}>", "exec"), scope)  # noqa: S102
+        self._command_frames = scope["command_frames"]
+        self._feedback_frames = scope["feedback_frames"]
+        self._decode_feedback = tuple(scope[f"decode_feedback{i}"] for i in range(len(self.feedback)))
+        self._decode_command = tuple(scope[f"decode_command{i}"] for i in range(len(self.commands)))
+
     # -------------------------------------------------------------- bridge side
     def command_frames(self, codes, seq: int) -> list[can.Message]:
         """One command set: DAC codes (n ints) for the measurement of sample ``seq``."""
-        seq &= 0xFF
-        out = []
-        for f in self.commands:
-            vals = [0] * len(f.codec.signals)
-            for a, pos in zip(f.axes, f.dac_pos):
-                vals[pos] = int(codes[a])
-            vals[f.seq_pos] = seq
-            out.append(make_message(f.codec, f.codec.encode(vals)))
-        return out
+        return self._command_frames(codes, seq)
 
     def decode_feedback(self, group: int, data) -> tuple[int, int, int, list[int], list[int]]:
         """(sample, state, stale, counts of the group's axes, ilim bits of them)."""
-        f = self.feedback[group]
-        v = f.codec.decode(data)
-        return (v[f.sample_pos], v[f.state_pos], v[f.stale_pos], [v[p] for p in f.count_pos],
-                [v[p] for p in f.ilim_pos])
+        return self._decode_feedback[group](data)
 
     # -------------------------------------------------------------- device side
     def decode_command(self, group: int, data) -> tuple[int, list[int]]:
         """(seq, DAC codes of the group's axes)."""
-        f = self.commands[group]
-        v = f.codec.decode(data)
-        return v[f.seq_pos], [v[p] for p in f.dac_pos]
+        return self._decode_command[group](data)
 
     def feedback_frames(self, counts, state: int, ilim, stale: int, sample: int) -> list[can.Message]:
         """The feedback of one sample: counter values (n, in [0, 2^24)), ilim bits (n)."""
-        out = []
-        for f in self.feedback:
-            vals = [0] * len(f.codec.signals)
-            for a, cp, ip in zip(f.axes, f.count_pos, f.ilim_pos):
-                vals[cp] = int(counts[a])
-                vals[ip] = 1 if ilim[a] else 0
-            vals[f.state_pos] = state
-            vals[f.stale_pos] = 1 if stale else 0
-            vals[f.sample_pos] = sample & 0xFF
-            out.append(make_message(f.codec, f.codec.encode(vals)))
-        return out
+        return self._feedback_frames(counts, state, ilim, stale, sample)
 
     def per_sample_frames(self) -> list[FrameCodec]:
         """Frames on the bus every sample: SYNC, the command set, the feedback."""

@@ -132,6 +132,7 @@ class Transport:
         self.recv_errors = 0
         self.error_frames = 0
         self.busy_time = 0.0          # s of bus time of the frames sent and received
+        self._wire: dict = {}         # (fd, length, extended) -> bus time of such a frame
         self.opened_at = time.monotonic()
         self.last_error = ""
 
@@ -148,7 +149,7 @@ class Transport:
                 self.last_error = f"send: {exc}"
                 raise TransportError(f"{self.name}: send failed: {exc}") from exc
             self.frames_sent += 1
-            self.busy_time += wire_time(msg, self.bitrate, self.data_bitrate)
+            self.busy_time += self._wire_time(msg)
 
     def recv(self, timeout: float | None) -> can.Message | None:
         """Next message or None on timeout.  Error frames are returned (and counted)."""
@@ -165,8 +166,17 @@ class Transport:
             if msg.is_error_frame:
                 self.error_frames += 1
             else:
-                self.busy_time += wire_time(msg, self.bitrate, self.data_bitrate)
+                self.busy_time += self._wire_time(msg)
         return msg
+
+    def _wire_time(self, msg: can.Message) -> float:
+        key = (msg.is_fd, len(msg.data), msg.is_extended_id)
+        t = self._wire.get(key)
+        if t is None:
+            t = wire_time(msg, self.bitrate, self.data_bitrate)
+            if len(self._wire) < 256:
+                self._wire[key] = t
+        return t
 
     @property
     def state(self) -> str:

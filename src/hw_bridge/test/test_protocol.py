@@ -175,3 +175,54 @@ def test_wire_time_of_received_frames():
     assert P.wire_time(m, 1e6, 2e6) == pytest.approx(135e-6)
     fd = P.CODECS["FD_FB"].frame([0] * len(P.CODECS["FD_FB"].signals))
     assert P.wire_time(fd, 1e6, 5e6) == pytest.approx(34e-6 + 278 / 5e6)
+
+
+def _reference_command_frames(layout, codes, seq):
+    out = []
+    for f in layout.commands:
+        vals = [0] * len(f.codec.signals)
+        for a, pos in zip(f.axes, f.dac_pos):
+            vals[pos] = int(codes[a])
+        vals[f.seq_pos] = seq & 0xFF
+        out.append(f.codec.slow_encode(vals))
+    return out
+
+
+def _reference_feedback_frames(layout, counts, state, ilim, stale, sample):
+    out = []
+    for f in layout.feedback:
+        vals = [0] * len(f.codec.signals)
+        for a, cp, ip in zip(f.axes, f.count_pos, f.ilim_pos):
+            vals[cp] = int(counts[a])
+            vals[ip] = 1 if ilim[a] else 0
+        vals[f.state_pos], vals[f.stale_pos], vals[f.sample_pos] = state, 1 if stale else 0, sample & 0xFF
+        out.append(f.codec.slow_encode(vals))
+    return out
+
+
+@pytest.mark.parametrize("fd", [False, True])
+@pytest.mark.parametrize("n", [1, 2, 3, 4, 5, 6])
+@settings(max_examples=25, deadline=None)
+@given(data=st.data())
+def test_generated_layout_functions_match_the_signal_by_signal_reference(n, fd, data):
+    """The layouts' straight-line functions (generated at import) against a plain loop
+    over the signals with the reference encoder."""
+    L = P.AxisLayout(n, fd)
+    codes = [data.draw(st.integers(-32768, 32767)) for _ in range(n)]
+    seq = data.draw(st.integers(0, 1000))
+    frames = L.command_frames(codes, seq)
+    assert [bytes(m.data) for m in frames] == _reference_command_frames(L, codes, seq)
+    assert all(m.arbitration_id == f.codec.frame_id and m.is_fd == fd and not m.is_extended_id
+               for m, f in zip(frames, L.commands))
+    for g, m in enumerate(frames):
+        s, vals = L.decode_command(g, m.data)
+        assert s == seq & 0xFF and vals == [codes[a] for a in L.commands[g].axes]
+    counts = [data.draw(st.integers(0, (1 << 24) - 1)) for _ in range(n)]
+    ilim = [data.draw(st.booleans()) for _ in range(n)]
+    state, stale, sample = data.draw(st.integers(0, 4)), data.draw(st.booleans()), data.draw(st.integers(0, 999))
+    fb = L.feedback_frames(counts, state, ilim, stale, sample)
+    assert [bytes(m.data) for m in fb] == _reference_feedback_frames(L, counts, state, ilim, stale, sample)
+    for g, m in enumerate(fb):
+        axes = L.feedback[g].axes
+        assert L.decode_feedback(g, m.data) == (sample & 0xFF, state, int(stale), [counts[a] for a in axes],
+                                                [int(ilim[a]) for a in axes])
