@@ -30,15 +30,17 @@ import logging
 import math
 import threading
 import time
-from dataclasses import dataclass, field
+from array import array
+from dataclasses import dataclass
 
 import numpy as np
 
-from robot_models.signal_chain import SignalChain, EncoderDecoder, VelocityEstimator
+from robot_models.signal_chain import SignalChain, filter_alpha
 
 from . import protocol as P
 from .protocol import AxisLayout, ProtocolError
 from .rt import name_thread, reduce_timer_slack, set_realtime_priority
+from .scalar_chain import ScalarChain, ScalarDecoder, ScalarVelocity
 from .transport import Transport, TransportError
 
 LOG = logging.getLogger("hw_bridge.bridge")
@@ -129,38 +131,76 @@ class BridgeConfig:
             raise BridgeConfigError(f"can.fd: {exc}") from None
 
 
-@dataclass
 class Sample:
     """One published sample: ``stamp_ns = t_k``; arrays (n,), SI units.
 
     ``effort``: what the amplifiers applied over the previous period (the bridge's
-    model of them from the DAC words it sent; 0 when the DAQ was not enabled)."""
+    model of them from the DAC words it sent; 0 when the DAQ was not enabled).
+    The values are kept as Python lists (``position_list`` ...), which is what the
+    bridge computes and publishes; the array properties are made on first use."""
 
-    k: int
-    stamp_ns: int
-    position: np.ndarray
-    velocity: np.ndarray
-    effort: np.ndarray
-    device_state: int
-    current_limited: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    __slots__ = ("k", "stamp_ns", "device_state", "position_list", "velocity_list", "effort_list",
+                 "limited_list", "_arrays")
+
+    def __init__(self, k: int, stamp_ns: int, position, velocity, effort, device_state: int,
+                 current_limited=()):
+        self.k = k
+        self.stamp_ns = stamp_ns
+        self.device_state = device_state
+        # sequences the caller does not modify afterwards (the bridge passes fresh lists)
+        self.position_list = position
+        self.velocity_list = velocity
+        self.effort_list = effort
+        self.limited_list = current_limited
+        self._arrays = {}
+
+    def _array(self, name, values, dtype=float) -> np.ndarray:
+        a = self._arrays.get(name)
+        if a is None:
+            a = self._arrays[name] = np.array(values, dtype=dtype)
+        return a
+
+    @property
+    def position(self) -> np.ndarray:
+        return self._array("position", self.position_list)
+
+    @property
+    def velocity(self) -> np.ndarray:
+        return self._array("velocity", self.velocity_list)
+
+    @property
+    def effort(self) -> np.ndarray:
+        return self._array("effort", self.effort_list)
+
+    @property
+    def current_limited(self) -> np.ndarray:
+        return self._array("current_limited", self.limited_list, bool)
+
+    def __repr__(self) -> str:
+        return (f"Sample(k={self.k}, stamp_ns={self.stamp_ns}, position={self.position_list}, "
+                f"velocity={self.velocity_list}, effort={self.effort_list}, device_state={self.device_state})")
 
 
 class RingStats:
-    """Recent values (a ring of ``size``) for percentiles, plus the all-time maximum."""
+    """Recent values (a ring of ``size``) for percentiles, plus the all-time maximum.
+
+    ``add`` is a store into an ``array('d')`` (the loop calls it a few times per
+    sample); the percentiles are computed only when :meth:`summary` is called."""
 
     def __init__(self, size: int):
-        self.buf = np.zeros(int(size))
+        self.size = int(size)
+        self.buf = array("d", bytes(8 * self.size))
         self.count = 0
         self.max_all = 0.0
 
     def add(self, x: float) -> None:
-        self.buf[self.count % self.buf.shape[0]] = x
+        self.buf[self.count % self.size] = x
         self.count += 1
         if x > self.max_all:
             self.max_all = x
 
     def values(self) -> np.ndarray:
-        return self.buf[:min(self.count, self.buf.shape[0])].copy()
+        return np.frombuffer(self.buf, dtype=float)[:min(self.count, self.size)].copy()
 
     def summary(self) -> dict:
         v = self.values()
@@ -224,25 +264,42 @@ class BridgeCore:
         self._enable_k = 0
         self._enable_mono = clock_ns()
         self._mono0: int | None = None
-        self._held_effort: np.ndarray | None = None
+        self._held_effort: list | None = None      # the latest fresh command (joint-limit clamped)
         self._held_seq = 0
         self._last_cmd_stamp: int | None = None
         self._last_cmd_mono: int | None = None
-        self._out_codes = np.zeros(self.n, dtype=np.int64)
-        self._applied_codes = np.zeros(self.n, dtype=np.int64)     # output during the coming SYNC
+        # DAC codes as lists, never modified once made: a new set is a new list
+        self._zero_codes = [0] * self.n
+        self._out_codes = self._zero_codes
+        self._applied_codes = self._zero_codes     # output during the coming SYNC
+        self._last_set: tuple | None = None        # (codes, seq, frames) of the last set sent
+        self._hold_cache: tuple | None = None      # (held effort, beyond, codes, clamped) of a keep-alive
         self._sent_since_tick = False
         self._cmd_for_k = False
         self._first_command_seen = False
         self._published_mono = 0
-        self._beyond = np.zeros(self.n, dtype=np.int64)
+        self._beyond = [0] * self.n                # +1/-1: beyond the upper/lower joint limit
+        self._beyond_any = False
         self._last_q = None
         self._last_hb = -math.inf
         self._hb_counter = 0
         self._consecutive_missing = 0
-        self._inflight: dict[int, tuple[list, np.ndarray]] = {}   # sample -> (frames, codes applied)
-        # feedback path
-        self.decoder = EncoderDecoder(self.chain, config.home)
-        self.velocity = VelocityEstimator(self.n, config.dt, config.velocity_filter_hz)
+        self._inflight: dict[int, tuple[list, list]] = {}   # sample -> (frames, codes applied)
+        # feedback and command paths: robot_models.signal_chain's arithmetic on Python
+        # numbers (hw_bridge.scalar_chain: cheaper than numpy calls at a few axes)
+        self.sc = ScalarChain(self.chain)
+        self.decoder = ScalarDecoder(self.sc, config.home)
+        self.velocity = ScalarVelocity(self.n, config.dt, filter_alpha(config.velocity_filter_hz, config.dt))
+        self._offset = [int(x) for x in config.encoder_offset]
+        self._offset_any = any(self._offset)
+        self._limits = None if config.joint_limits is None else \
+            ([float(x) for x in config.joint_limits[0]], [float(x) for x in config.joint_limits[1]])
+        self._effort_cache = (None, None)          # (codes, modelled effort) of the last sample
+        self._sync_frames = [P.SYNC.frame([i]) for i in range(256)]
+        self._fb_index = self.layout.feedback_index
+        self._fb_decode = self.layout._decode_feedback
+        self._fb_len = tuple(f.codec.length for f in self.layout.feedback)
+        self._fb_fd = bool(config.fd)
         # DAQ as reported
         self.device_state: int | None = None
         self.device_status: dict = {}
@@ -265,13 +322,6 @@ class BridgeCore:
         self._t_started = None
         self._auto_enable_pending = False
         self.scheduling = "not started"
-        # load the compiled chain kernels now rather than in the first sample
-        self.chain.command_effort(np.zeros(self.n))
-        self.chain.dac_to_effort(np.zeros(self.n, dtype=np.int64))
-        EncoderDecoder(self.chain, config.home).update(np.zeros(self.n, dtype=np.int64))
-        warm = VelocityEstimator(self.n, config.dt, config.velocity_filter_hz)
-        warm.update(np.zeros(self.n))
-        warm.update(np.zeros(self.n))
 
     # ================================================================ public API
     def start(self, run_loop: bool = True) -> None:
@@ -324,7 +374,7 @@ class BridgeCore:
         self.stop()
         with self._lock:
             self._held_effort = None
-            self._send_set(np.zeros(self.n, dtype=np.int64), self._held_seq, fault_on_error=False)
+            self._send_set(self._zero_codes, self._held_seq, fault_on_error=False)
             self._send(P.CONTROL.frame([0, int(self.cfg.lockstep), int(self.cfg.fd), self.n, self.period_us]),
                        fault_on_error=False)
             self.state = DISABLED
@@ -340,11 +390,15 @@ class BridgeCore:
             self.c["commands_received"] += 1
             if not self._running or self._mono0 is None:
                 return self._reject("not_running", "bridge not running")
-            e = np.asarray(effort, dtype=float)
+            e = effort if isinstance(effort, np.ndarray) and effort.dtype == np.float64 \
+                else np.asarray(effort, dtype=float)
             if e.shape != (self.n,):
                 return self._reject("length", f"expected {self.n} efforts, got shape {e.shape}")
-            if not np.all(np.isfinite(e)):
-                return self._reject("nonfinite", "effort contains NaN or Inf")
+            e = e.tolist()
+            isfinite = math.isfinite
+            for x in e:
+                if not isfinite(x):
+                    return self._reject("nonfinite", "effort contains NaN or Inf")
             stamp_ns = int(stamp_ns)
             j = self._sample_index(stamp_ns)
             if self.cfg.lockstep:
@@ -380,10 +434,13 @@ class BridgeCore:
                 self._set_state(ENABLED, "enabled: commands resumed after a timeout")
                 self.c["resumes"] += 1
             e = self._clamp_limits(e)
-            codes, flags = self.chain.command_effort(e)
-            if flags.any():
+            codes, flags = self.sc.command(e)
+            if flags:
                 self.c["commands_saturated"] += 1
-            self._held_effort = np.clip(e, -self.chain.effort_limit, self.chain.effort_limit)
+            # held as clamped to the joint limits; the effort limit is applied again by
+            # the keep-alive's quantisation, which saturates exactly as here
+            self._held_effort = e
+            self._hold_cache = (e, self._beyond, codes, False)
             self._held_seq = j & 0xFF
             self._last_cmd_stamp = stamp_ns
             self._last_cmd_mono = now
@@ -484,15 +541,15 @@ class BridgeCore:
         self.rejected[kind] = self.rejected.get(kind, 0) + 1
         return f"rejected ({kind}): {text}"
 
-    def _clamp_limits(self, e: np.ndarray) -> np.ndarray:
-        b = self._beyond
-        if not b.any():
+    def _clamp_limits(self, e: list) -> list:
+        """Zero the efforts that push a joint further beyond its limit (counted)."""
+        if not self._beyond_any:
             return e
-        outward = ((b > 0) & (e > 0)) | ((b < 0) & (e < 0))
-        if outward.any():
-            self.c["limit_clamps"] += 1
-            e = np.where(outward, 0.0, e)
-        return e
+        out = [0.0 if (b > 0 and x > 0) or (b < 0 and x < 0) else x for b, x in zip(self._beyond, e)]
+        if out == e:
+            return e
+        self.c["limit_clamps"] += 1
+        return out
 
     def _send(self, msg, fault_on_error: bool = True) -> bool:
         try:
@@ -504,17 +561,24 @@ class BridgeCore:
                 self._fault(f"CAN send failed: {exc}")
             return False
 
-    def _send_set(self, codes, seq, fault_on_error: bool = True) -> bool:
-        for m in self.layout.command_frames(codes, seq):
+    def _send_set(self, codes: list, seq, fault_on_error: bool = True) -> bool:
+        """Send one command set; ``codes`` (a list of n ints) must not be modified later."""
+        last = self._last_set
+        if last is not None and last[1] == seq and last[0] == codes:
+            frames = last[2]            # the same set again (keep-alive): the same frames
+        else:
+            frames = self.layout.command_frames(codes, seq)
+            self._last_set = (codes, seq, frames)
+        for m in frames:
             if not self._send(m, fault_on_error):
                 return False
-        self._out_codes = np.asarray(codes, dtype=np.int64).copy()
+        self._out_codes = codes
         self._sent_since_tick = True
         self.c["command_sets_sent"] += 1
         return True
 
     def _zero_output(self):
-        self._send_set(np.zeros(self.n, dtype=np.int64), self._held_seq, fault_on_error=False)
+        self._send_set(self._zero_codes, self._held_seq, fault_on_error=False)
 
     def _enable_locked(self, before_sync: bool = False) -> bool:
         """Enable now.  Commands computed from samples measured before the enable are
@@ -542,11 +606,21 @@ class BridgeCore:
         self._send(P.ESTOP.frame([P.ESTOP_SOURCES["bridge_fault"]]), fault_on_error=False)
         self._zero_output()
 
-    def _hold_codes(self) -> np.ndarray:
+    def _hold_codes(self) -> list:
+        """The keep-alive set: the held command if fresh (through the joint-limit clamp of
+        now and the quantisation), else zeros.  Recomputed only when the command or the
+        joints' limit state changed since the last time."""
         if self.state == ENABLED and self._held_effort is not None:
-            codes, _ = self.chain.command_effort(self._clamp_limits(self._held_effort))
+            held, beyond, codes, clamped = self._hold_cache
+            if held is not self._held_effort or beyond is not self._beyond:
+                e = self._clamp_limits(self._held_effort)
+                clamped = e is not self._held_effort
+                codes, _ = self.sc.command(e)
+                self._hold_cache = (self._held_effort, self._beyond, codes, clamped)
+            elif clamped:
+                self.c["limit_clamps"] += 1
             return codes
-        return np.zeros(self.n, dtype=np.int64)
+        return self._zero_codes
 
     # ------------------------------------------------------------ frames in
     def _drain(self, timeout: float = 0.0) -> None:
@@ -567,6 +641,11 @@ class BridgeCore:
         """Handle one received frame; returns (group, decoded) for a feedback frame
         (``k`` None: feedback is not expected now and counted stale)."""
         with self._lock:
+            # the frame of every sample first: a well-formed feedback frame of this layout
+            group = self._fb_index.get(msg.arbitration_id)
+            if (group is not None and k is not None and not msg.is_extended_id and not msg.is_error_frame
+                    and not msg.is_remote_frame and msg.is_fd == self._fb_fd and len(msg.data) == self._fb_len[group]):
+                return group, self._fb_decode[group](msg.data)
             if msg.is_error_frame:
                 self.c["bus_errors"] += 1
                 self._fault(f"CAN error frame received (id 0x{msg.arbitration_id:x})")
@@ -640,7 +719,7 @@ class BridgeCore:
         if not self._sent_since_tick:
             self._send_set(self._hold_codes(), self._held_seq)
         self._sent_since_tick = False
-        self._applied_codes = self._out_codes.copy()
+        self._applied_codes = self._out_codes
         t = now / 1e9
         if t - self._last_hb >= self.cfg.heartbeat_period:
             self._last_hb = t
@@ -656,52 +735,60 @@ class BridgeCore:
         for the DAQ.  With ``carry`` (realtime) the feedback of sample k may still
         complete during the next cycle: it is then published late, with its own
         stamp t_k (counted ``feedback_late``), rather than dropped; a sample is given
-        up (``feedback_missing``) at the end of the cycle after its own."""
+        up (``feedback_missing``) at the end of the cycle after its own.  Frames that
+        have already arrived are taken even when the deadline has passed (a late
+        tick): only the waiting is bounded."""
         groups = len(self.layout.feedback)
+        inflight = self._inflight
         with self._lock:
-            sent = self._send(P.SYNC.frame([k & 0xFF]))
-            for j in [j for j in self._inflight if j < k - 1]:
-                self._give_up(j)
+            sent = self._send(self._sync_frames[k & 0xFF])
+            if len(inflight) > 1 or (inflight and k - 1 not in inflight):
+                for j in [j for j in inflight if j < k - 1]:
+                    self._give_up(j)
             if sent:
-                self._inflight[k] = ([None] * groups, self._applied_codes.copy())
+                inflight[k] = ([None] * groups, self._applied_codes)
         done: list = []
         waited = 0
-        while k in self._inflight:
-            t0 = self._clock()
+        clock = self._clock
+        recv = self.transport.recv
+        while k in inflight:
+            t0 = clock()
             remaining = deadline_ns - t0
-            if remaining <= 0:
-                break
             try:
-                msg = self.transport.recv(remaining / 1e9)
+                msg = recv(remaining / 1e9 if remaining > 0 else 0.0)
             except TransportError as exc:
                 with self._lock:
                     self._fault(f"CAN receive failed: {exc}")
                 break
             finally:
-                waited += self._clock() - t0
+                waited += clock() - t0
             if msg is None:
                 break
-            r = self._frame(msg, k)
-            if r is None:
-                continue
-            group, dec = r
             with self._lock:
-                j = next((j for j in (k, k - 1) if j in self._inflight and dec[0] == (j & 0xFF)), None)
-                if j is None:
+                r = self._frame(msg, k)
+                if r is None:
+                    continue
+                group, dec = r
+                sample = dec[0]
+                if k in inflight and sample == (k & 0xFF):
+                    j = k
+                elif k - 1 in inflight and sample == ((k - 1) & 0xFF):
+                    j = k - 1
+                else:
                     self.c["stale_feedback"] += 1
                     continue
-                got, codes = self._inflight[j]
+                got, codes = inflight[j]
                 got[group] = dec
-                if all(g is not None for g in got):
-                    del self._inflight[j]
+                if None not in got:
+                    del inflight[j]
                     self._consecutive_missing = 0
                     if j < k:
                         self.c["feedback_late"] += 1
                     done.append(self._decode_sample(j, got, codes))
         with self._lock:
-            if k - 1 in self._inflight:
+            if k - 1 in inflight:
                 self._give_up(k - 1)
-            if not carry and k in self._inflight:
+            if not carry and k in inflight:
                 self._give_up(k)
         return done, waited
 
@@ -712,19 +799,22 @@ class BridgeCore:
         if self._consecutive_missing >= self.cfg.feedback_loss_limit and self.state != FAULT:
             self._fault(f"no feedback from the DAQ for {self._consecutive_missing} samples")
 
-    def _decode_sample(self, k: int, got, applied_codes) -> Sample:
+    def _decode_sample(self, k: int, got, applied_codes: list) -> Sample:
         n = self.n
-        counts = np.zeros(n, dtype=np.int64)
-        ilim = np.zeros(n, dtype=bool)
+        counts = [0] * n
+        ilim = [False] * n
+        any_ilim = False
         dev_state = got[0][1]
         for f, (sample, state, stale, cnts, lims) in zip(self.layout.feedback, got):
             for a, c, lim in zip(f.axes, cnts, lims):
                 counts[a] = c
-                ilim[a] = bool(lim)
+                if lim:
+                    ilim[a] = any_ilim = True
             if state != P.DEV_ENABLED:
                 dev_state = state        # frames of one sample disagree: believe the non-enabled one
-        if self.cfg.encoder_offset is not None and self.cfg.encoder_offset.any():
-            counts = (counts - self.cfg.encoder_offset) % self.chain.mod
+        if self._offset_any:
+            mod = self.sc.mod
+            counts = [(c - o) % mod for c, o in zip(counts, self._offset)]
         q = self.decoder.update(counts)
         gap = 1 if self._k_last_published is None else k - self._k_last_published
         if self._last_q is None or gap <= 1:
@@ -734,22 +824,28 @@ class BridgeCore:
             # difference is taken over the true interval and the filter keeps its time constant
             q0 = self._last_q
             for i in range(1, gap + 1):
-                v = self.velocity.update(q0 + (q - q0) * (i / gap))
+                v = self.velocity.update([a + (b - a) * (i / gap) for a, b in zip(q0, q)])
         else:
             self.velocity.reset()
             v = self.velocity.update(q)
         self._last_q = q
         self._k_last_published = k
         if dev_state == P.DEV_ENABLED:
-            effort, _ = self.chain.dac_to_effort(applied_codes)
+            codes, effort = self._effort_cache
+            if codes is not applied_codes:
+                effort = self.sc.apply(applied_codes)[0]
+                self._effort_cache = (applied_codes, effort)
         else:
-            effort = np.zeros(n)
-        if ilim.any():
+            effort = [0.0] * n
+        if any_ilim:
             self.c["current_limited_samples"] += 1
         self.device_state = dev_state
-        if self.cfg.joint_limits is not None:
-            lo, hi = self.cfg.joint_limits
-            self._beyond = (q > hi).astype(np.int64) - (q < lo).astype(np.int64)
+        if self._limits is not None:
+            lo, hi = self._limits
+            beyond = [1 if x > h else -1 if x < l else 0 for x, l, h in zip(q, lo, hi)]
+            if beyond != self._beyond:
+                self._beyond = beyond
+                self._beyond_any = any(beyond)
         if (self.state in (ENABLED, TIMEOUT) and dev_state != P.DEV_ENABLED
                 and k > self._enable_k + ENABLE_GRACE_SAMPLES):
             self._fault(f"the DAQ reports state {P.DEVICE_STATE_NAMES.get(dev_state, dev_state)} "

@@ -338,7 +338,7 @@ class BridgeNode(Node):
     def _publish_sample(self, s) -> None:
         try:
             if self._js_writer.usable:
-                self._js_pub.publish(self._js_writer.fill(s.stamp_ns, s.position, s.velocity, s.effort))
+                self._js_pub.publish(self._js_writer.fill(s.stamp_ns, s.position_list, s.velocity_list, s.effort_list))
             else:
                 self._js_msg = joint_state(s.stamp_ns, self.joint_names, s.position, s.velocity, s.effort,
                                            msg=self._js_msg)

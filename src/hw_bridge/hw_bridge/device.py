@@ -33,12 +33,13 @@ import time
 
 import numpy as np
 
-from robot_models.signal_chain import CURRENT_LIMITED, EFFORT_PER_AMP, SignalChain
+from robot_models.signal_chain import EFFORT_PER_AMP, SignalChain
 from robot_models.simulation import Plant, PlantError
 
 from . import protocol as P
 from .protocol import AxisLayout, ProtocolError
 from .rt import name_thread, reduce_timer_slack, set_realtime_priority
+from .scalar_chain import ScalarChain
 from .transport import Transport, TransportError
 
 LOG = logging.getLogger("hw_bridge.device")
@@ -75,6 +76,9 @@ class EmulatedDevice:
         self.plant = plant
         self.n = chain.n
         self.home = np.asarray(home, dtype=float).copy()
+        self._home = self.home.tolist()
+        # the chain's device side on Python numbers (hw_bridge.scalar_chain)
+        self.sc = ScalarChain(chain)
         self.transport = transport
         self.name = name
         self._clock = clock
@@ -90,21 +94,32 @@ class EmulatedDevice:
         self._i_cont = np.array([a.continuous_current for a in acts])
         self._epa = chain.cp[:, EFFORT_PER_AMP].copy()
         self._cont_effort = self._i_cont * self._epa
+        self._cont_effort_list = self._cont_effort.tolist()
         self.peak_time = float(peak_time)
         self._budget = (self._i_peak ** 2 - self._i_cont ** 2) * max(self.peak_time, 0.0)
         self._i2t = np.zeros(self.n)
         self._i2t_idle = True
+        self._over_cont = False        # some |effort| above the continuous current's
         self._folded = np.zeros(self.n, dtype=bool)
+        self._any_folded = False
         # mode and output state
         self.state = P.DEV_DISABLED
         self.lockstep = False
         self.fd = bool(fd) and True in self.layouts
         self.period = float(period)
-        self._codes = np.zeros(self.n, dtype=np.int64)
+        # the output state as Python lists (a few axes: cheaper than numpy per frame);
+        # _effort is also kept as the array the plant integrates
+        self._codes = [0] * self.n
+        self._effort_list = [0.0] * self.n
         self._effort = np.zeros(self.n)
-        self._ilim_now = np.zeros(self.n, dtype=bool)
-        self._ilim_since_sync = np.zeros(self.n, dtype=bool)
-        self._ilim_since_status = np.zeros(self.n, dtype=bool)
+        self._no_ilim = (False,) * self.n
+        self._ilim_now = self._no_ilim
+        self._ilim_since_sync = [False] * self.n
+        self._ilim_since_status = [False] * self.n
+        # served inline (serve_inline), a complete command set is latched at the next
+        # frame or query instead of in the sender's thread (see _on_command)
+        self._defer_latch = False
+        self._deferred: tuple | None = None
         self._plant_dead = False
         self._pending_seq = -1
         self._pending_fd = False
@@ -141,35 +156,40 @@ class EmulatedDevice:
         self._link = None
         self._stop = threading.Event()
         self.scheduling = "not started"
-        # load the compiled chain kernels before the first frame arrives
-        chain.dac_to_effort(self._codes)
-        chain.joint_to_counts(self.home, self.home)
 
     # --------------------------------------------------------------- properties
     @property
     def q(self) -> np.ndarray:
-        return np.array(self.plant.q, dtype=float)
+        with self._lock:
+            self._flush()
+            return np.array(self.plant.q, dtype=float)
 
     @property
     def qd(self) -> np.ndarray:
-        return np.array(self.plant.qd, dtype=float)
+        with self._lock:
+            self._flush()
+            return np.array(self.plant.qd, dtype=float)
 
     @property
     def effort(self) -> np.ndarray:
         """Joint effort the amplifiers produce now (n,)."""
         with self._lock:
+            self._flush()
             return self._effort.copy()
 
     @property
     def codes(self) -> np.ndarray:
         with self._lock:
-            return self._codes.copy()
+            self._flush()
+            return np.array(self._codes, dtype=np.int64)
 
     @property
     def state_name(self) -> str:
         return P.DEVICE_STATE_NAMES.get(self.state, str(self.state))
 
     def counters(self) -> dict:
+        with self._lock:
+            self._flush()
         return {k: getattr(self, k) for k in (
             "syncs", "command_sets", "incomplete_sets", "watchdog_trips", "estops", "malformed_frames",
             "unknown_frames", "bus_errors", "send_errors", "internal_errors", "errors_sent")}
@@ -180,9 +200,13 @@ class EmulatedDevice:
         now = self._clock() if now is None else now
         with self._lock:
             try:
-                self._check_watchdog(now)
+                if self._deferred is not None:
+                    self._flush()
+                if now - self._last_cmd_time > self.watchdog_timeout:
+                    self._check_watchdog(now)
                 self._handle(msg, now)
-                self._status_if_due(now)
+                if now - self._last_status >= self.status_period:
+                    self._send_status(now)
             except Exception as exc:  # noqa: BLE001 - the emulator must never die on input
                 self.internal_errors += 1
                 self.last_error = f"internal error: {exc!r}"
@@ -194,6 +218,7 @@ class EmulatedDevice:
         now = self._clock() if now is None else now
         with self._lock:
             try:
+                self._flush()
                 self._check_watchdog(now)
                 self._status_if_due(now)
             except Exception as exc:  # noqa: BLE001
@@ -226,13 +251,13 @@ class EmulatedDevice:
         else:
             self._advance_to(now)
         self._last_sample = sample
-        counts = self.chain.joint_to_counts(self.plant.q, self.home)
+        counts = self.sc.counts(self.plant.q.tolist(), self._home)
         layout = self.layouts[self.fd]
         frames = layout.feedback_frames(counts, self.state, self._ilim_since_sync,
                                         not self._latched_since_sync, sample)
         for f in frames:
             self._send(f)
-        self._ilim_since_sync = self._ilim_now.copy()
+        self._ilim_since_sync = list(self._ilim_now)
         self._latched_since_sync = False
         self.syncs += 1
 
@@ -254,20 +279,41 @@ class EmulatedDevice:
         self._pending[group] = codes
         if len(self._pending) < len(layout.commands):
             return
+        new = list(self._codes)
+        for g, vals in self._pending.items():
+            for a, c in zip(layout.commands[g].axes, vals):
+                new[a] = c
+        self._pending = {}
+        self._pending_seq = -1
+        if self._defer_latch and not self.lockstep:
+            # Served inline, this runs in the thread that sent the set (the bridge's
+            # command callback).  The latch is the same whenever it is computed: the
+            # robot integrated under the old output up to ``now``, then the new one.
+            # So it is left to the next frame or query (_flush), usually the next SYNC
+            # in the bridge's loop thread, where the integrator's code is already hot.
+            self._deferred = (now, new)
+            return
+        self._latch(now, new)
+
+    def _latch(self, now, codes: list) -> None:
+        """Latch a complete command set that arrived at ``now``."""
         if not self.lockstep:
             self._advance_to(now)
             if self.state != P.DEV_ENABLED:     # the plant may have failed meanwhile
                 return
-        for g, vals in self._pending.items():
-            for a, c in zip(layout.commands[g].axes, vals):
-                self._codes[a] = c
-        self._pending = {}
-        self._pending_seq = -1
+        self._codes = codes
         self._update_output()
         self._last_cmd_time = now
         self._periods_since_cmd = 0
         self._latched_since_sync = True
         self.command_sets += 1
+
+    def _flush(self) -> None:
+        """Latch a deferred command set (under the lock, before anything else)."""
+        d = self._deferred
+        if d is not None:
+            self._deferred = None
+            self._latch(*d)
 
     def _on_control(self, codec, data, now):
         v = codec.decode_dict(data)
@@ -291,7 +337,7 @@ class EmulatedDevice:
                 self._error(now, "plant_failure", detail=0, frame_id=0)
             else:
                 self.state = P.DEV_ENABLED
-                self._codes[:] = 0
+                self._codes = [0] * self.n
                 self._pending = {}
                 self._pending_seq = -1
                 self._last_cmd_time = now
@@ -299,7 +345,7 @@ class EmulatedDevice:
         else:
             if self.state in (P.DEV_ENABLED, P.DEV_WATCHDOG):
                 self.state = P.DEV_DISABLED
-            self._codes[:] = 0
+            self._codes = [0] * self.n
             self._last_sample = None        # a new run: the next SYNC does not advance
         self._update_output()
         self._send_status(now)
@@ -309,7 +355,7 @@ class EmulatedDevice:
             self._advance_to(now)
         if self.state != P.DEV_FAULT:
             self.state = P.DEV_ESTOP
-        self._codes[:] = 0
+        self._codes = [0] * self.n
         self._update_output()
         self.estops += 1
         self._send_status(now)
@@ -350,7 +396,7 @@ class EmulatedDevice:
             self._fault(self._clock())
             self._error(self._clock(), "plant_failure", detail=0, frame_id=0)
             return
-        if self._i2t_idle and not (np.abs(self._effort) > self._cont_effort).any():
+        if self._i2t_idle and not self._over_cont:
             return                      # every current within the continuous limit and no heat stored
         if self._budget.any() and self.state == P.DEV_ENABLED:
             current = self._effort / self._epa
@@ -359,29 +405,37 @@ class EmulatedDevice:
             folded = np.where(self._folded, self._i2t > 0.5 * self._budget, self._i2t >= self._budget)
             if np.any(folded != self._folded):
                 self._folded = folded
+                self._any_folded = bool(folded.any())
                 self._update_output()
 
     def _update_output(self):
         if self.state == P.DEV_ENABLED:
-            effort, flags = self.chain.dac_to_effort(self._codes)
-            ilim = (flags & CURRENT_LIMITED) != 0
-            if self._folded.any():
-                cap = self._cont_effort
-                over = self._folded & (np.abs(effort) > cap)
-                effort = np.where(over, np.clip(effort, -cap, cap), effort)
-                ilim |= over
-            self._effort = effort
-            self._ilim_now = ilim
+            effort, ilim = self.sc.apply(self._codes)
+            if self._any_folded:
+                for i, cap in enumerate(self._cont_effort_list):
+                    if self._folded[i] and abs(effort[i]) > cap:
+                        effort[i] = min(max(effort[i], -cap), cap)
+                        ilim[i] = True
+            ilim = tuple(ilim) if True in ilim else self._no_ilim
         else:
-            self._effort = np.zeros(self.n)
-            self._ilim_now = np.zeros(self.n, dtype=bool)
-        self._ilim_since_sync |= self._ilim_now
-        self._ilim_since_status |= self._ilim_now
+            effort = [0.0] * self.n
+            ilim = self._no_ilim
+        self._effort_list = effort
+        self._effort = np.array(effort)
+        self._over_cont = any(abs(e) > c for e, c in zip(effort, self._cont_effort_list))
+        self._ilim_now = ilim
+        if ilim is not self._no_ilim:
+            for i, lim in enumerate(ilim):
+                if lim:
+                    self._ilim_since_sync[i] = True
+                    self._ilim_since_status[i] = True
 
     @property
     def folded(self) -> np.ndarray:
         """Axes whose amplifier is in I^2 t fold-back (limited to continuous current)."""
-        return self._folded.copy()
+        with self._lock:
+            self._flush()
+            return self._folded.copy()
 
     # ---------------------------------------------------------- safety, status
     def _check_watchdog(self, now):
@@ -393,7 +447,7 @@ class EmulatedDevice:
 
     def _trip(self, now):
         self.state = P.DEV_WATCHDOG
-        self._codes[:] = 0
+        self._codes = [0] * self.n
         self._update_output()
         self.watchdog_trips += 1
         LOG.warning("%s: watchdog: no command for %.3f s, outputs 0 V", self.name, self.watchdog_timeout)
@@ -401,7 +455,7 @@ class EmulatedDevice:
 
     def _fault(self, now):
         self.state = P.DEV_FAULT
-        self._codes[:] = 0
+        self._codes = [0] * self.n
         self._update_output()
 
     def _error(self, now, code: str, detail: int, frame_id: int):
@@ -416,12 +470,13 @@ class EmulatedDevice:
             self._send_status(now)
 
     def _send_status(self, now):
+        self._flush()
         self._last_status = now
         mask = 0
         for i, lim in enumerate(self._ilim_since_status[:8]):
             if lim:
                 mask |= 1 << i
-        self._ilim_since_status = self._ilim_now.copy()
+        self._ilim_since_status = list(self._ilim_now)
         rx_errors = (self.malformed_frames + self.unknown_frames) & 0xFFFF
         self._send(P.DEVICE_STATUS.frame([self.state, 1, int(self.lockstep), int(self.fd), self.n,
                                           self.watchdog_trips & 0xFFFF, rx_errors, mask]))
@@ -480,6 +535,7 @@ class EmulatedDevice:
         if self._thread is None:
             self._stop.clear()
             self._link = link
+            self._defer_latch = True
             link.serve(self.handle)
             self._thread = threading.Thread(target=self._housekeeping, args=(self._stop,),
                                             name=f"{self.name} housekeeping", daemon=True)
@@ -489,6 +545,7 @@ class EmulatedDevice:
     def _next_due(self, now: float) -> float:
         """Seconds until the next time-driven event (status frame, watchdog trip)."""
         with self._lock:
+            self._flush()
             due = self._last_status + self.status_period
             if self.state == P.DEV_ENABLED and not self.lockstep:
                 due = min(due, self._last_cmd_time + self.watchdog_timeout)

@@ -323,3 +323,37 @@ def test_malformed_frames_never_break_the_device(six, batch):
     drain(sniffer)
     dev.handle(sync(77), now=t)
     assert 77 in feedback(drain(sniffer, 0.5), 6, fd=dev.fd)
+
+
+def test_a_deferred_latch_answers_exactly_like_an_eager_one(fivebar):
+    """Served inline, a command set is latched at the next frame rather than on arrival
+    (EmulatedDevice._defer_latch): the robot and every frame on the bus are the same."""
+    from hw_bridge.simlink import SimLink
+    from hw_bridge.transport import Transport
+
+    outs = []
+    for defer in (False, True):
+        link = SimLink()
+        bridge = Transport(link.bridge_bus)
+        dev = device_from_description(fivebar, Transport(link.daq_bus), peak_time=0.05)
+        dev._defer_latch = defer
+        dev.handle(control(2), now=0.0)
+        t = 0.0
+        for k in range(300):
+            t = k * 1e-3
+            dev.handle(sync(k), now=t)
+            if k % 7 != 3:                       # now and then no command in a period
+                codes = [int(3000 * np.sin(k / 20)), int(-8000 * np.cos(k / 30))]   # the I^2 t fold-back too
+                for m in commands(2, codes, k):
+                    dev.handle(m, now=t + 3e-4 + 1e-6 * (k % 5))
+        dev.handle(sync(300), now=0.3)
+        outs.append(([bytes(m.data) for m in drain(bridge)], dev.q, dev.qd, dev.effort, dev.folded,
+                     dev.counters()))
+        dev.stop()
+        bridge.shutdown()
+    (fa, qa, qda, ea, fo_a, ca), (fb, qb, qdb, eb, fo_b, cb) = outs
+    assert fa == fb and ca == cb
+    np.testing.assert_array_equal(qa, qb)
+    np.testing.assert_array_equal(qda, qdb)
+    np.testing.assert_array_equal(ea, eb)
+    assert fo_a.any() and (fo_a == fo_b).all()           # the fold-back did happen
