@@ -206,7 +206,8 @@ class RingStats:
         v = self.values()
         if v.size == 0:
             return {"p50": 0.0, "p99": 0.0, "max": 0.0, "max_all": 0.0, "count": 0}
-        return {"p50": float(np.percentile(v, 50)), "p99": float(np.percentile(v, 99)),
+        p50, p99 = np.percentile(v, [50, 99])
+        return {"p50": float(p50), "p99": float(p99),
                 "max": float(v.max()), "max_all": float(self.max_all), "count": int(self.count)}
 
 
@@ -390,11 +391,13 @@ class BridgeCore:
             self.c["commands_received"] += 1
             if not self._running or self._mono0 is None:
                 return self._reject("not_running", "bridge not running")
-            e = effort if isinstance(effort, np.ndarray) and effort.dtype == np.float64 \
-                else np.asarray(effort, dtype=float)
-            if e.shape != (self.n,):
-                return self._reject("length", f"expected {self.n} efforts, got shape {e.shape}")
-            e = e.tolist()
+            if type(effort) is tuple and len(effort) == self.n and all(type(x) is float for x in effort):
+                e = list(effort)                # the node's parser: a tuple of floats
+            else:
+                a = np.asarray(effort, dtype=float)
+                if a.shape != (self.n,):
+                    return self._reject("length", f"expected {self.n} efforts, got shape {a.shape}")
+                e = a.tolist()
             isfinite = math.isfinite
             for x in e:
                 if not isfinite(x):

@@ -25,6 +25,7 @@ import dataclasses
 import itertools
 import math
 import os
+import struct
 import sys
 
 import numpy as np
@@ -46,7 +47,7 @@ from robot_models.base import ConfigError
 from robot_models.description import load_description
 from robot_models.signal_chain import SignalChain
 
-from .cdr import JointStateWriter, parse_float64_multiarray
+from .cdr import JointStateWriter, locate_float64_multiarray
 from .bridge import FAULT, ESTOP, TIMEOUT, BridgeConfig, BridgeConfigError, BridgeCore
 from .device import DEFAULT_PEAK_TIME, DEFAULT_WATCHDOG, device_from_description
 from .simlink import SimLink
@@ -281,7 +282,8 @@ class BridgeNode(Node):
         if not self._js_writer.usable:
             self.get_logger().info(f"joint_states: publishing message objects ({self._js_writer.why_not})")
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", QoSProfile(depth=10))
-        self._n_words = 2 + n
+        self._n_words = STAMP_WORDS + n
+        self._words = struct.Struct(f"<{self._n_words}d")
         self._sub = self.create_subscription(Float64MultiArray, "effort_command", self._on_command_raw, qos, raw=True)
         self._srv_enable = self.create_service(Trigger, "enable", self._on_enable)
         self._srv_estop = self.create_service(Trigger, "estop", self._on_estop)
@@ -350,8 +352,8 @@ class BridgeNode(Node):
     def _on_command_raw(self, raw: bytes) -> None:
         """effort_command as received (serialized): the common little-endian form is read
         in place (hw_bridge.cdr); anything else goes through rclpy's deserializer."""
-        parsed = parse_float64_multiarray(raw)
-        if parsed is None:
+        found = locate_float64_multiarray(raw)
+        if found is None:
             try:
                 msg = deserialize_message(raw, Float64MultiArray)
             except Exception as exc:  # noqa: BLE001 - bytes rclpy cannot read either
@@ -359,20 +361,21 @@ class BridgeNode(Node):
                 return
             self._on_command(msg)
             return
-        data_offset, data = parsed
-        if data.shape[0] != self._n_words:
-            self._command_rejected(f"wrong length {data.shape[0]}, expected {self._n_words}")
+        data_offset, count, off = found
+        if count != self._n_words:
+            self._command_rejected(f"wrong length {count}, expected {self._n_words}")
             return
         if data_offset != STAMP_WORDS:
             self._command_rejected(f"layout.data_offset {data_offset}, expected {STAMP_WORDS}")
             return
-        sec, nsec = float(data[0]), float(data[1])
+        words = self._words.unpack_from(raw, off)
+        sec, nsec = words[0], words[1]
         if not (math.isfinite(sec) and math.isfinite(nsec)) or sec < 0 or not (0 <= nsec < 1e9) \
                 or sec != int(sec) or nsec != int(nsec):
             self._command_rejected(f"invalid stamp words ({sec!r}, {nsec!r})")
             return
         # NaN/Inf in the payload: the core rejects and counts it (nonfinite)
-        self._submit(int(sec) * 1_000_000_000 + int(nsec), data[STAMP_WORDS:])
+        self._submit(int(sec) * 1_000_000_000 + int(nsec), words[STAMP_WORDS:])
 
     def _on_command(self, msg: Float64MultiArray) -> None:
         stamp, payload, reason = self._codec.decode(msg)

@@ -70,17 +70,18 @@ class JointStateWriter:
             body += b"\x00" * (8 * n)
         self._buf = bytearray(CDR_LE + b"\x00\x00" + bytes(body))
         self._stamp_off = 4
-        self._views = [np.frombuffer(self._buf, dtype="<f8", count=n, offset=o) for o in offsets]
+        self._offsets = tuple(offsets)
+        self._doubles = struct.Struct(f"<{n}d")
         self.usable, self.why_not = self._check()
 
     def fill(self, stamp_ns: int, position, velocity, effort) -> bytes:
-        sec, nsec = divmod(stamp_ns, 1_000_000_000)
-        _STAMP.pack_into(self._buf, self._stamp_off, sec, nsec)
-        p, v, e = self._views
-        p[:] = position
-        v[:] = velocity
-        e[:] = effort
-        return bytes(self._buf)
+        buf = self._buf
+        _STAMP.pack_into(buf, 4, stamp_ns // 1_000_000_000, stamp_ns % 1_000_000_000)
+        pack, (op, ov, oe) = self._doubles.pack_into, self._offsets
+        pack(buf, op, *position)
+        pack(buf, ov, *velocity)
+        pack(buf, oe, *effort)
+        return bytes(buf)
 
     def _check(self) -> tuple[bool, str]:
         """Do these bytes read as the message, and does the middleware write the same?"""
@@ -144,6 +145,16 @@ def parse_float64_multiarray(raw: bytes):
     ``std_msgs/Float64MultiArray``, or None when the bytes are not that simple form
     (another encoding, or malformed): the caller then deserializes them with rclpy,
     which reports what is wrong."""
+    found = locate_float64_multiarray(raw)
+    if found is None:
+        return None
+    data_offset, count, off = found
+    return data_offset, np.frombuffer(raw, dtype="<f8", count=count, offset=off)
+
+
+def locate_float64_multiarray(raw: bytes):
+    """(data_offset, number of data words, byte offset of the first) of a little-endian
+    CDR ``std_msgs/Float64MultiArray``, or None (see :func:`parse_float64_multiarray`)."""
     try:
         if raw[:2] != CDR_LE:
             return None
@@ -165,6 +176,6 @@ def parse_float64_multiarray(raw: bytes):
             off = 4 + _align(off - 4, 8)
         if off + 8 * count > end:
             return None
-        return data_offset, np.frombuffer(raw, dtype="<f8", count=count, offset=off)
+        return data_offset, count, off
     except (struct.error, ValueError, IndexError):
         return None
