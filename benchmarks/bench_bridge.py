@@ -1,22 +1,31 @@
 #!/usr/bin/env python3
-"""Figures of the CAN bridge (docs/PROTOCOL.md); prints one JSON document.
+"""Figures of the CAN bridge (docs/PROTOCOL.md, docs/PERFORMANCE.md); prints one JSON document.
 
-    python benchmarks/bench_bridge.py [--seconds 5] [--cycles 3000]
+    python benchmarks/bench_bridge.py [--only node,floor,work,codecs,lockstep,realtime,bus_load]
+        [--robots fivebar,hexapod] [--seconds 5] [--cycles 3000] [--root CHECKOUT]
+        [--bridge-param NAME:=VALUE ...]
 
-* ``bridge_work_us`` - the bridge's own work per sample, for 2 axes (five-bar) and 6
-  axes (the 6-axis stand-in): keep-alive check, SYNC, decoding the feedback
-  (counts -> position -> filtered velocity), the sample callback (with rclpy: building
-  and publishing the JointState) and one effort command checked, quantised and
-  sent.  ``cpu`` is the loop thread's CPU time (robust to preemption on a busy
-  machine), ``work`` the wall time minus the time spent waiting for the DAQ.  The
-  emulated DAQ answers from its own thread on the same virtual bus, as in
-  ``backend:=sim``.
-* ``realtime_loop`` - the bridge node (``backend:=sim``, realtime, no controller
-  attached) for ``--seconds`` after a 1 s warm-up: period and lateness against the
-  absolute deadlines, missed deadlines (later than dt/2) and skipped samples (a
-  whole period late), with SCHED_FIFO 50 (the default) and with normal scheduling.
+* ``node`` - the bridge node as its own process (``backend:=sim``, realtime), as in the
+  stack, answered by an echo controller in this process (one effort_command per
+  joint_states, as soon as it arrives): the bridge process's CPU (% of one core, and
+  us per sample, emulated DAQ included) and that of each of its threads, over
+  ``--seconds`` after a warm-up, with the bridge's own diagnostics (loop CPU per
+  sample, period, deadlines, command age).  ``--root`` measures the node of another
+  checkout of this repository (e.g. an older commit, for before/after figures).
+* ``floor`` - what ROS alone costs at 1 kHz here: a thread that only sleeps to 1 ms
+  deadlines; the same thread publishing a serialized 2-joint JointState to one
+  subscriber; and that subscriber's process (EventsExecutor, an empty raw callback).
+* ``work`` - the bridge core's work per sample without ROS nodes: the loop paced at
+  1 ms as in the node (the cost of a Python call after a sleep is several times its
+  cost in a tight loop on this project's machines), the command submitted from the
+  same thread, for 2 and 6 axes, over the inline link of ``backend:=sim`` and over
+  python-can's virtual bus with the emulator on its own thread.  ``cpu`` is the
+  thread CPU of the tick (the emulator's too when inline), ``process`` the process's.
 * ``codecs`` - one 6-axis cycle's frame encoding/decoding, precompiled vs cantools.
-* ``lockstep_core`` - lockstep samples per second through core + emulated DAQ (no ROS).
+* ``lockstep`` - lockstep samples per second through core + emulated DAQ (no ROS).
+* ``realtime`` - the bridge node (no controller attached) for ``--seconds``: period
+  and lateness against the absolute deadlines, missed deadlines (later than dt/2),
+  skipped samples, with SCHED_FIFO 50 and with normal scheduling.
 * ``bus_load`` - the bus load of each frame layout (docs/PROTOCOL.md's table).
 
 The machine's load average is reported with the figures: on a shared machine they
@@ -29,6 +38,7 @@ import argparse
 import json
 import os
 import platform
+import subprocess
 import sys
 import threading
 import time
@@ -49,8 +59,12 @@ from robot_models.description import load_description  # noqa: E402
 from hw_bridge import protocol as P  # noqa: E402
 from hw_bridge.bridge import BridgeConfig, BridgeCore  # noqa: E402
 from hw_bridge.device import device_from_description  # noqa: E402
+from hw_bridge.rt import reduce_timer_slack  # noqa: E402
+from hw_bridge.simlink import SimLink  # noqa: E402
 from hw_bridge.testing import six_axis_device  # noqa: E402
-from hw_bridge.transport import open_bus  # noqa: E402
+from hw_bridge.transport import Transport, open_bus  # noqa: E402
+
+CLK_TCK = os.sysconf("SC_CLK_TCK")
 
 
 def pct(values) -> dict:
@@ -59,9 +73,188 @@ def pct(values) -> dict:
             "max": round(float(v.max()), 1)}
 
 
-def bench_work(n: int, cycles: int, publisher=None) -> dict:
-    channel = f"bench-{n}-{os.getpid()}-{id(publisher)}"
-    dev_bus = open_bus("virtual", channel)
+def _cpu_s(pid: int, tid: int | None = None) -> float:
+    path = f"/proc/{pid}/stat" if tid is None else f"/proc/{pid}/task/{tid}/stat"
+    with open(path, encoding="ascii") as fh:
+        f = fh.read().rsplit(")", 1)[1].split()
+    return (int(f[11]) + int(f[12])) / CLK_TCK
+
+
+def _threads(pid: int) -> dict:
+    out = {}
+    for t in os.listdir(f"/proc/{pid}/task"):
+        try:
+            with open(f"/proc/{pid}/task/{t}/comm", encoding="ascii") as fh:
+                name = fh.read().strip()
+            out[int(t)] = (name, _cpu_s(pid, int(t)))
+        except OSError:
+            pass
+    return out
+
+
+def _sleep_to(deadline_ns: int) -> None:
+    r = deadline_ns - time.monotonic_ns()
+    if r > 0:
+        time.sleep(r / 1e9)
+
+
+# ----------------------------------------------------------------------------- node
+def bench_node(robot: str, seconds: float, root: Path, params: list[str]) -> dict:
+    """The bridge node process + an echo controller here (see the module docstring)."""
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.node import Node
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
+
+    from pose_control.messages import effort_codec, stamp_to_ns
+    from pose_control.node_main import make_executor, stream_qos
+
+    desc = load_description(robot)
+    ns = f"/bench_{robot}_{os.getpid()}"
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(str(root / "src" / p) for p in ("robot_models", "pose_control", "hw_bridge"))
+    cmd = [sys.executable, "-m", "hw_bridge.bridge_node", "--ros-args", "-r", f"__ns:={ns}",
+           "-p", f"robot:={robot}"]
+    for p in params:
+        cmd += ["-p", p]
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    rclpy.init()
+    node = Node("bench_echo", namespace=ns)
+    codec = effort_codec(desc.model.joint_names, desc.model.effort_units)
+    pub = node.create_publisher(Float64MultiArray, "effort_command", stream_qos(False))
+    home = desc.model.home()
+    count = [0]
+
+    def on_js(m):                       # a weak spring towards home, answered at once
+        count[0] += 1
+        q = np.frombuffer(m.position) if not isinstance(m.position, list) else np.array(m.position)
+        pub.publish(codec.encode_reused(stamp_to_ns(m.header.stamp), 0.2 * (home - q)))
+
+    node.create_subscription(JointState, "joint_states", on_js, stream_qos(False))
+    diag = []
+    node.create_subscription(DiagnosticArray, "/diagnostics", lambda a: diag.extend(
+        {kv.key: kv.value for kv in st.values} for st in a.status if ns in st.name), 10)
+    ex = make_executor()
+    ex.add_node(node)
+    stop = rclpy.task.Future()
+
+    def spin():
+        while not stop.done():
+            ex.spin_until_future_complete(stop, timeout_sec=0.1)
+
+    th = threading.Thread(target=spin, daemon=True)
+    th.start()
+    try:
+        t0 = time.monotonic()
+        while count[0] < 100 and time.monotonic() - t0 < 180 and proc.poll() is None:
+            time.sleep(0.1)
+        if count[0] < 100:
+            return {"error": f"no joint_states from the bridge: {proc.stdout.read() if proc.poll() is not None else ''}"}
+        time.sleep(2.0)                                   # warm-up
+        d0 = dict(diag[-1]) if diag else {}
+        c0, th0, w0, n0 = _cpu_s(proc.pid), _threads(proc.pid), time.monotonic(), count[0]
+        time.sleep(seconds)
+        c1, th1, w1, n1 = _cpu_s(proc.pid), _threads(proc.pid), time.monotonic(), count[0]
+        time.sleep(0.7)                                   # the next diagnostics (2 Hz)
+        d1 = dict(diag[-1]) if diag else {}
+    finally:
+        proc.send_signal(2)
+        try:
+            rc = proc.wait(30)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            rc = proc.wait()
+        stop.set_result(True)
+        th.join(5)
+        node.destroy_node()
+        rclpy.try_shutdown()
+    wall = w1 - w0
+    samples = int(d1.get("samples", 0)) - int(d0.get("samples", 0))
+    ticks = samples + int(d1.get("feedback_missing", 0)) - int(d0.get("feedback_missing", 0))
+    threads = {}
+    for tid, (name, cpu) in th1.items():
+        if tid in th0 and cpu - th0[tid][1] > 0:
+            threads[name] = round(threads.get(name, 0.0) + 100.0 * (cpu - th0[tid][1]) / wall, 1)
+    keys = ("loop_cpu_p50_us", "loop_cpu_p99_us", "loop_period_p50_us", "loop_period_p99_us", "loop_period_max_us",
+            "tick_lateness_p99_us", "command_age_p50_us", "command_age_p99_us", "command_age_max_us", "scheduling")
+    counters = ("missed_deadlines", "skipped_samples", "feedback_late", "feedback_missing", "commands_applied",
+                "command_sets_sent", "timeouts")
+    return {"robot": robot, "params": params, "seconds": round(wall, 2), "exit_code": rc,
+            "process_cpu_percent": round(100.0 * (c1 - c0) / wall, 1),
+            "process_cpu_us_per_sample": round(1e6 * (c1 - c0) / max(ticks, 1), 1),
+            "threads_cpu_percent": dict(sorted(threads.items(), key=lambda kv: -kv[1])),
+            "echo_rate_hz": round((n1 - n0) / wall, 1), "samples": samples,
+            "diagnostics": {k: d1.get(k) for k in keys},
+            "counters_in_window": {k: int(d1.get(k, 0)) - int(d0.get(k, 0)) for k in counters}}
+
+
+# ---------------------------------------------------------------------------- floor
+_FLOOR_SUB = """
+import sys, threading, rclpy
+from sensor_msgs.msg import JointState
+from pose_control.node_main import make_executor, stream_qos
+rclpy.init()
+node = rclpy.create_node("bench_floor_sub")
+node.create_subscription(JointState, sys.argv[1], lambda raw: None, stream_qos(False), raw=True)
+ex = make_executor(); ex.add_node(node); stop = rclpy.task.Future()
+threading.Timer(float(sys.argv[2]), lambda: stop.set_result(True)).start()
+while not stop.done():
+    ex.spin_until_future_complete(stop, timeout_sec=0.1)
+"""
+
+
+def bench_floor(seconds: float) -> dict:
+    """1 kHz costs that do not depend on the bridge (see the module docstring)."""
+    import rclpy
+    from sensor_msgs.msg import JointState
+
+    from pose_control.node_main import stream_qos
+    from hw_bridge.cdr import JointStateWriter
+
+    reduce_timer_slack()
+    n = int(seconds * 1000)
+    t0, c0 = time.monotonic_ns(), time.thread_time_ns()
+    for k in range(1, n + 1):
+        _sleep_to(t0 + k * 1_000_000)
+    empty = (time.thread_time_ns() - c0) / n / 1e3
+    topic = f"/bench_floor_{os.getpid()}"
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path[:3]))
+    sub = subprocess.Popen([sys.executable, "-c", _FLOOR_SUB, topic, str(seconds + 4)], env=env)
+    rclpy.init()
+    node = rclpy.create_node("bench_floor_pub")
+    pub = node.create_publisher(JointState, topic, stream_qos(False))
+    w = JointStateWriter(["a", "b"])
+    try:
+        t_wait = time.monotonic()
+        while pub.get_subscription_count() < 1 and time.monotonic() - t_wait < 30:
+            time.sleep(0.05)
+        time.sleep(1.0)
+        t0, c0, s0 = time.monotonic_ns(), time.thread_time_ns(), _cpu_s(sub.pid)
+        for k in range(1, n + 1):
+            _sleep_to(t0 + k * 1_000_000)
+            pub.publish(w.fill(k * 1_000_000, [1.0, 2.0], [3.0, 4.0], [5.0, 6.0]))
+        c1, s1 = time.thread_time_ns(), _cpu_s(sub.pid)
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+        sub.wait(30)
+    return {"empty_1khz_loop_us_per_tick": round(empty, 1),
+            "publish_loop_us_per_tick": round((c1 - c0) / n / 1e3, 1),
+            "subscriber_process_us_per_message": round(1e6 * (s1 - s0) / n, 1),
+            "note": "thread CPU of a loop that only sleeps to 1 ms deadlines; the same loop publishing a "
+                    "serialized 2-joint JointState to one subscriber; that subscriber's process CPU "
+                    "(EventsExecutor, an empty raw callback) per message"}
+
+
+# ----------------------------------------------------------------------------- work
+def bench_work(n: int, cycles: int, link: str, publisher=None) -> dict:
+    channel = f"bench-{n}-{link}-{os.getpid()}"
+    if link == "inline":
+        sim = SimLink(channel)
+        dev_bus, bus = Transport(sim.daq_bus), Transport(sim.bridge_bus)
+    else:
+        dev_bus, bus = open_bus("virtual", channel), open_bus("virtual", channel)
     if n == 2:
         desc = load_description("fivebar")
         dev = device_from_description(desc, dev_bus, watchdog_timeout=30.0)
@@ -71,20 +264,28 @@ def bench_work(n: int, cycles: int, publisher=None) -> dict:
         dev, chain, home = six_axis_device(dev_bus, watchdog_timeout=30.0)
         names = tuple(f"q{i + 1}" for i in range(n))
         vf = 40.0
-    dev.start()
+    if link == "inline":
+        dev.serve_inline(sim)
+    else:
+        dev.start()
     cfg = BridgeConfig(chain=chain, home=home, joint_names=names, velocity_filter_hz=vf, auto_enable=True,
-                       feedback_timeout=0.05, command_timeout=1.0)
+                       feedback_timeout=0.05 if link == "virtual" else None, command_timeout=1.0)
     on_sample = None
     if publisher is not None:
-        from pose_control.messages import joint_state
+        from hw_bridge.cdr import JointStateWriter
+        writer = JointStateWriter(names)
 
         def on_sample(s):
-            publisher.publish(joint_state(s.stamp_ns, names, s.position, s.velocity, s.effort))
-    core = BridgeCore(cfg, open_bus("virtual", channel), on_sample=on_sample, stamp0_ns=0)
+            publisher.publish(writer.fill(s.stamp_ns, s.position_list, s.velocity_list, s.effort_list))
+    core = BridgeCore(cfg, bus, on_sample=on_sample, stamp0_ns=0)
     core.start(run_loop=False)
     effort = 0.05 * chain.effort_limit
+    reduce_timer_slack()
     cpu, work = [], []
+    t0 = time.monotonic_ns()
+    p0 = time.process_time_ns()
     for k in range(cycles):
+        _sleep_to(t0 + k * 1_000_000)
         c0 = time.thread_time_ns()
         w0 = time.monotonic_ns()
         sample, waited = core.cycle(k, w0)
@@ -92,12 +293,13 @@ def bench_work(n: int, cycles: int, publisher=None) -> dict:
             core.submit(sample.stamp_ns, effort * np.sin(k * 1e-3 * 2 * np.pi))
         cpu.append((time.thread_time_ns() - c0) / 1e3)
         work.append((time.monotonic_ns() - w0 - waited) / 1e3)
+    process = (time.process_time_ns() - p0) / cycles / 1e3
     snap = core.snapshot()
     core.shutdown()
     dev.stop()
     skip = min(200, cycles // 10)
-    return {"cpu": pct(cpu[skip:]), "work": pct(work[skip:]), "cycles": cycles - skip,
-            "frames_per_sample": len(P.AxisLayout(n, False).per_sample_frames()),
+    return {"cpu": pct(cpu[skip:]), "work": pct(work[skip:]), "process_cpu_us_per_sample": round(process, 1),
+            "cycles": cycles - skip, "frames_per_sample": len(P.AxisLayout(n, False).per_sample_frames()),
             "feedback_missing": snap["counters"]["feedback_missing"], "state": snap["state"],
             "commands_applied": snap["counters"]["commands_applied"]}
 
@@ -131,18 +333,26 @@ def bench_codecs(repeat: int = 20000) -> dict:
     return {"six_axis_cycle_us": out, "note": "2 command frames built (with can.Message) + 3 feedback frames decoded"}
 
 
-def bench_lockstep(n: int, samples: int) -> dict:
+def bench_lockstep(n: int, samples: int, link: str = "inline") -> dict:
     """Lockstep throughput of core + emulated DAQ (no ROS): the sample callback
     answers at once with a command, so this is the CAN chain's own speed."""
-    channel = f"bench-ls-{n}-{os.getpid()}"
+    channel = f"bench-ls-{n}-{link}-{os.getpid()}"
+    if link == "inline":
+        sim = SimLink(channel)
+        dev_bus, bus = Transport(sim.daq_bus), Transport(sim.bridge_bus)
+    else:
+        dev_bus, bus = open_bus("virtual", channel), open_bus("virtual", channel)
     if n == 2:
         desc = load_description("fivebar")
-        dev = device_from_description(desc, open_bus("virtual", channel))
+        dev = device_from_description(desc, dev_bus)
         chain, home, names = desc.chain, desc.model.home(), desc.model.joint_names
     else:
-        dev, chain, home = six_axis_device(open_bus("virtual", channel))
+        dev, chain, home = six_axis_device(dev_bus)
         names = tuple(f"q{i + 1}" for i in range(n))
-    dev.start()
+    if link == "inline":
+        dev.serve_inline(sim)
+    else:
+        dev.start()
     done = threading.Event()
     count = [0]
     holder = {}
@@ -155,7 +365,7 @@ def bench_lockstep(n: int, samples: int) -> dict:
             holder["core"].submit(s.stamp_ns, 0.01 * chain.effort_limit)
 
     cfg = BridgeConfig(chain=chain, home=home, joint_names=names, lockstep=True, auto_enable=True)
-    core = holder["core"] = BridgeCore(cfg, open_bus("virtual", channel), on_sample=on_sample)
+    core = holder["core"] = BridgeCore(cfg, bus, on_sample=on_sample)
     t0 = time.perf_counter()
     core.start()
     done.wait(120)
@@ -216,11 +426,23 @@ def bench_realtime(seconds: float, priority: int) -> dict:
             "feedback_missing": c1["feedback_missing"] - c0["feedback_missing"]}
 
 
+SECTIONS = ("node", "floor", "work", "codecs", "lockstep", "realtime", "bus_load")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--seconds", type=float, default=5.0, help="realtime loop measurement window")
+    ap.add_argument("--only", default=",".join(SECTIONS), help="comma-separated sections: " + ", ".join(SECTIONS))
+    ap.add_argument("--robots", default="fivebar,hexapod", help="robots of the node section")
+    ap.add_argument("--seconds", type=float, default=5.0, help="measurement window of node, floor, realtime")
     ap.add_argument("--cycles", type=int, default=3000, help="samples per bridge-work measurement")
+    ap.add_argument("--root", type=Path, default=ROOT, help="checkout whose bridge node the node section runs")
+    ap.add_argument("--bridge-param", action="append", default=[], metavar="NAME:=VALUE",
+                    help="extra bridge node parameter of the node section (repeatable)")
     args = ap.parse_args(argv)
+    only = set(args.only.split(","))
+    unknown = only - set(SECTIONS)
+    if unknown:
+        ap.error(f"--only: unknown sections {sorted(unknown)}")
     out = {"machine": {"cpus": os.cpu_count(), "python": platform.python_version(),
                        "load_average_start": [round(x, 2) for x in os.getloadavg()]}}
     try:
@@ -232,26 +454,43 @@ def main(argv=None) -> int:
         have_ros = True
     except ImportError:
         have_ros = False
-    work = {}
-    if have_ros:
-        rclpy.init()
-        node = Node("bench_publisher")
-        pub = node.create_publisher(JointState, "bench_joint_states", stream_qos(False))
-    for n in (2, 6):
-        work[f"{n}_axes"] = bench_work(n, args.cycles, pub if have_ros else None)
-    if have_ros:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    work["includes_joint_state_publish"] = have_ros
-    out["bridge_work_us"] = work
-    out["codecs"] = bench_codecs()
-    out["lockstep_core"] = {f"{n}_axes": bench_lockstep(n, 3000) for n in (2, 6)}
-    if have_ros:
-        out["realtime_loop"] = {"sched_fifo_50": bench_realtime(args.seconds, 50),
-                                "normal": bench_realtime(args.seconds, 0)}
-    else:
-        out["realtime_loop"] = "skipped: rclpy not importable"
-    out["bus_load"] = P.bus_load_table()
+    if "node" in only:
+        if have_ros:
+            out["node"] = {r: bench_node(r, args.seconds, args.root.resolve(), args.bridge_param)
+                           for r in args.robots.split(",")}
+            out["node"]["root"] = str(args.root.resolve())
+        else:
+            out["node"] = "skipped: rclpy not importable"
+    if "floor" in only:
+        out["floor"] = bench_floor(args.seconds) if have_ros else "skipped: rclpy not importable"
+    if "work" in only:
+        work = {}
+        pub = None
+        if have_ros:
+            rclpy.init()
+            node = Node("bench_publisher")
+            pub = node.create_publisher(JointState, "bench_joint_states", stream_qos(False))
+        for link in ("inline", "virtual"):
+            for n in (2, 6):
+                work[f"{link}_{n}_axes"] = bench_work(n, args.cycles, link, pub)
+        if have_ros:
+            node.destroy_node()
+            rclpy.try_shutdown()
+        work["includes_joint_state_publish"] = have_ros
+        out["bridge_work_us"] = work
+    if "codecs" in only:
+        out["codecs"] = bench_codecs()
+    if "lockstep" in only:
+        out["lockstep_core"] = {f"{link}_{n}_axes": bench_lockstep(n, 3000, link)
+                                for link in ("inline", "virtual") for n in (2, 6)}
+    if "realtime" in only:
+        if have_ros:
+            out["realtime_loop"] = {"sched_fifo_50": bench_realtime(args.seconds, 50),
+                                    "normal": bench_realtime(args.seconds, 0)}
+        else:
+            out["realtime_loop"] = "skipped: rclpy not importable"
+    if "bus_load" in only:
+        out["bus_load"] = P.bus_load_table()
     out["machine"]["load_average_end"] = [round(x, 2) for x in os.getloadavg()]
     print(json.dumps(out, indent=2))
     return 0
