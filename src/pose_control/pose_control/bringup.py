@@ -11,7 +11,9 @@ in the robot's namespace; records ``controller_state``, ``joint_states`` and
 bridge last, so the output is zeroed by its watchdog and then by its own shutdown);
 checks that every process exited 0; and writes ``metrics.json`` (the shape of
 ``robot_models.simulate``'s, plus a ``ros`` section with the bridge's timing figures
-and the CPU use of each process), ``summary.md`` and the plots.
+and the CPU use of each process: ``cpu_percent`` over each process's life, start-up
+included, and ``cpu_percent_running`` from the first recorded sample to the stop,
+the recorder's - this process's - too), ``summary.md`` and the plots.
 
 This is what ``ros2 launch fivebar_control sim.launch.py`` does for users with a full
 ROS 2 install (``ros2 launch`` is not installable from PyPI, ENVIRONMENT.md).
@@ -66,6 +68,8 @@ class Stack:
         self.procs: dict[str, subprocess.Popen] = {}
         self.logs: dict[str, str] = {}
         self.cpu: dict[str, float] = {}
+        self.cpu_window: dict[str, float] = {}
+        self._window0: tuple[float, dict[str, float]] | None = None
         self.t_start: dict[str, float] = {}
         self.params = params
         self.mode = mode
@@ -83,11 +87,20 @@ class Stack:
         self.procs[name] = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, env=self.env)
         self.t_start[name] = time.monotonic()
 
+    def mark_window(self) -> None:
+        """Start of the measured window: CPU from here to :meth:`stop` is ``cpu_window``
+        (``cpu`` also counts each process's start-up: imports, compilation)."""
+        self._window0 = (time.monotonic(), {n: _cpu_seconds(p.pid) for n, p in self.procs.items()})
+        self._own0 = time.process_time()          # this process: the recorder
+
     def dead(self) -> list[str]:
         return [n for n, p in self.procs.items() if p.poll() is not None]
 
     def stop(self, timeout: float = 15.0) -> dict[str, int]:
         codes = {}
+        if self._window0 is not None:
+            self.cpu_window["recorder"] = 100.0 * (time.process_time() - self._own0) / max(
+                time.monotonic() - self._window0[0], 1e-9)
         for name in STOP_ORDER:
             p = self.procs.get(name)
             if p is None:
@@ -95,6 +108,9 @@ class Stack:
             c = _cpu_seconds(p.pid)
             if c is not None:
                 self.cpu[name] = 100.0 * c / max(time.monotonic() - self.t_start[name], 1e-9)
+                if self._window0 is not None and self._window0[1].get(name) is not None:
+                    t0, c0 = self._window0[0], self._window0[1][name]
+                    self.cpu_window[name] = 100.0 * (c - c0) / max(time.monotonic() - t0, 1e-9)
             if p.poll() is None:
                 p.send_signal(signal.SIGINT)
             try:
@@ -141,7 +157,11 @@ def run_stack(robot: str, controller: str, mode: str, duration: float, out: str,
 
     def monitor():
         """Ends the run (in a worker thread: the executor must spin in the main thread)."""
+        marked = False
         while not recorder.done.wait(0.2):
+            if not marked and recorder.received:
+                stack.mark_window()            # the stack runs: the first sample is recorded
+                marked = True
             dead = stack.dead()
             if dead:
                 outcome.update(status="failed", why=f"{dead[0]} exited early with code "
@@ -186,6 +206,7 @@ def run_stack(robot: str, controller: str, mode: str, duration: float, out: str,
     ros = {"mode": mode, "backend": backend, "wall_time_s": round(wall, 3),
            "samples_per_second": round(recorder.received / max(wall, 1e-9), 1),
            "exit_codes": codes, "cpu_percent": {k: round(v, 1) for k, v in stack.cpu.items()},
+           "cpu_percent_running": {k: round(v, 1) for k, v in stack.cpu_window.items()},
            "diagnostics": diag}
     doc_extra = {"source": "pose_control.bringup (ROS 2 stack)", "ros": ros}
     if status != "ok":
