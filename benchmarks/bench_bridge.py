@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Figures of the CAN bridge (docs/PROTOCOL.md, docs/PERFORMANCE.md); prints one JSON document.
+"""Figures of the CAN bridge (docs/PROTOCOL.md: Bus load, Performance); prints one JSON document.
 
     python benchmarks/bench_bridge.py [--only node,floor,work,codecs,lockstep,realtime,bus_load]
         [--robots fivebar,hexapod] [--seconds 5] [--cycles 3000] [--root CHECKOUT]

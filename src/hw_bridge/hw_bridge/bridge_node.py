@@ -140,10 +140,11 @@ class BridgeNode(Node):
                                      "(default: best effort in realtime, reliable in lockstep)")
         diag_rate = self._declare("diagnostics_rate", 2.0, "/diagnostics publication rate [Hz]", lo=0.1, hi=50.0)
         prio = self._declare("realtime_priority", _T.INTEGER, "SCHED_FIFO priority of the 1 kHz loop thread "
-                             "(and of the emulator's in sim), as ros2_control does; needs CAP_SYS_NICE or an "
-                             "rtprio limit, else a warning and normal scheduling. 0: normal scheduling. Default: "
-                             "50 for hardware, 0 for sim (on a 2-core PC two FIFO threads starve the other nodes "
-                             "of the stack: measured in docs/PERFORMANCE.md)", lo=0, hi=99)
+                             "(and of the emulator's with sim.inline:=false), as ros2_control does; needs "
+                             "CAP_SYS_NICE or an rtprio limit, else a warning and normal scheduling. 0: normal "
+                             "scheduling. Default: 50 for hardware, 0 for sim (with the emulator on its own FIFO "
+                             "thread a 2-core PC starved the other nodes of the stack; with the emulator inline, "
+                             "50 kept the deadlines without that: docs/PROTOCOL.md, Performance)", lo=0, hi=99)
         vf = self._declare("velocity_filter_hz", _T.DOUBLE, "Cut-off of the velocity low-pass [Hz], 0 = plain "
                            "difference (default: the robot description's)", lo=0.0, hi=1e5)
         self._declare("joint_limits.lower", _T.DOUBLE_ARRAY, "Lower joint limits [rad|m] (default: description)")

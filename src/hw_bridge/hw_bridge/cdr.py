@@ -1,6 +1,6 @@
 """The bridge's two 1 kHz messages in their serialized (CDR) form, without message objects.
 
-Why (docs/PERFORMANCE.md): building a ``sensor_msgs/JointState`` and publishing it
+Why (docs/PROTOCOL.md, "Performance of the realtime mode"): building a ``sensor_msgs/JointState`` and publishing it
 costs ~100 us of CPU right after the loop's 1 ms sleep on this project's machines,
 publishing the same message as bytes ~55 us; on the command side, rclpy's conversion
 of a received ``Float64MultiArray`` into Python objects (its layout included) costs

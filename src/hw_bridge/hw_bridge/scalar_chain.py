@@ -1,6 +1,6 @@
 """The per-sample arithmetic of :mod:`robot_models.signal_chain` on Python numbers.
 
-Why (docs/PERFORMANCE.md): the bridge and the emulated DAQ handle a handful of axes
+Why (docs/PROTOCOL.md, "Performance of the realtime mode"): the bridge and the emulated DAQ handle a handful of axes
 per sample, right after a 1 ms sleep, when every call into numpy or a compiled
 kernel costs 10-30 us of CPU (a few us in a tight loop): the dispatch code and the
 data are out of the caches.  The same few operations on Python floats and lists cost

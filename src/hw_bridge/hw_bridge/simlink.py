@@ -1,6 +1,6 @@
 """The in-process CAN link of ``backend:=sim``: the emulated DAQ answers in the sender's thread.
 
-Why (docs/PERFORMANCE.md): on this project's 2-core machines a Python call costs 5-10x
+Why (docs/PROTOCOL.md, "Performance of the realtime mode"): on this project's 2-core machines a Python call costs 5-10x
 more right after a 1 ms sleep than in a tight loop, and every thread hand-off is such
 a wake-up.  Over python-can's ``virtual`` bus, with the emulator on its own thread,
 each sample woke three threads in turn (the bridge's loop sends SYNC, the emulator
