@@ -556,7 +556,12 @@ class EmulatedDevice:
         while True:
             # at least 1 ms: a running bridge keeps moving the due times (each frame
             # does the same checks), so this thread mostly wakes to find nothing due
-            delay = self._next_due(self._clock())
+            try:
+                delay = self._next_due(self._clock())
+            except Exception:  # noqa: BLE001 - counted; poll() below reports it too
+                self.internal_errors += 1
+                LOG.exception("%s: internal error in housekeeping", self.name)
+                delay = self.status_period
             if stop.wait(min(max(delay, 1e-3), self.status_period)):
                 break
             self.poll()
