@@ -23,7 +23,9 @@ from __future__ import annotations
 import collections
 import dataclasses
 import itertools
+import math
 import os
+import struct
 import sys
 
 import numpy as np
@@ -34,19 +36,22 @@ from rclpy.exceptions import ParameterException, ParameterUninitializedException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile
+from rclpy.serialization import deserialize_message
 from std_msgs.msg import Float64MultiArray
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from pose_control.messages import effort_codec, joint_state
+from pose_control.messages import STAMP_WORDS, effort_codec, joint_state
 from pose_control.node_main import NodeConfigError, run, stream_qos
 from robot_models.base import ConfigError
 from robot_models.description import load_description
 from robot_models.signal_chain import SignalChain
 
+from .cdr import JointStateWriter, locate_float64_multiarray
 from .bridge import FAULT, ESTOP, TIMEOUT, BridgeConfig, BridgeConfigError, BridgeCore
 from .device import DEFAULT_PEAK_TIME, DEFAULT_WATCHDOG, device_from_description
-from .transport import TransportError, open_bus, parse_options
+from .simlink import SimLink
+from .transport import Transport, TransportError, open_bus, parse_options
 
 _SIM_CHANNELS = itertools.count()
 _T = Parameter.Type
@@ -61,6 +66,7 @@ class BridgeNode(Node):
         self.device = None
         self.core = None
         self.sim_channel = None
+        self.sim_link = None
         self._transports = []
         try:
             self._build()
@@ -134,10 +140,11 @@ class BridgeNode(Node):
                                      "(default: best effort in realtime, reliable in lockstep)")
         diag_rate = self._declare("diagnostics_rate", 2.0, "/diagnostics publication rate [Hz]", lo=0.1, hi=50.0)
         prio = self._declare("realtime_priority", _T.INTEGER, "SCHED_FIFO priority of the 1 kHz loop thread "
-                             "(and of the emulator's in sim), as ros2_control does; needs CAP_SYS_NICE or an "
-                             "rtprio limit, else a warning and normal scheduling. 0: normal scheduling. Default: "
-                             "50 for hardware, 0 for sim (on a 2-core PC two FIFO threads starve the other nodes "
-                             "of the stack: measured in docs/PERFORMANCE.md)", lo=0, hi=99)
+                             "(and of the emulator's with sim.inline:=false), as ros2_control does; needs "
+                             "CAP_SYS_NICE or an rtprio limit, else a warning and normal scheduling. 0: normal "
+                             "scheduling. Default: 50 for hardware, 0 for sim (with the emulator on its own FIFO "
+                             "thread a 2-core PC starved the other nodes of the stack; with the emulator inline, "
+                             "50 kept the deadlines without that: docs/PROTOCOL.md, Performance)", lo=0, hi=99)
         vf = self._declare("velocity_filter_hz", _T.DOUBLE, "Cut-off of the velocity low-pass [Hz], 0 = plain "
                            "difference (default: the robot description's)", lo=0.0, hi=1e5)
         self._declare("joint_limits.lower", _T.DOUBLE_ARRAY, "Lower joint limits [rad|m] (default: description)")
@@ -175,6 +182,10 @@ class BridgeNode(Node):
                                       "the amplifier folds back to continuous current (0: no fold-back)",
                                       lo=0.0, hi=600.0)
         self._declare("sim.initial_q", _T.DOUBLE_ARRAY, "sim: initial joint position (default: description)")
+        sim_inline = self._declare("sim.inline", True, "sim: the emulated DAQ answers each frame in the thread "
+                                   "that sends it, over an in-process link (hw_bridge.simlink: no emulator "
+                                   "thread, no hand-offs); false: the emulator on its own thread behind "
+                                   "python-can's virtual bus")
 
         if bitrate > 0 and data_bitrate < bitrate:
             raise NodeConfigError(f"can.data_bitrate: {data_bitrate} is below can.bitrate {bitrate}")
@@ -233,7 +244,19 @@ class BridgeNode(Node):
 
         # ----------------------------------------------------------- the bus
         try:
-            if backend == "sim":
+            if backend == "sim" and sim_inline:
+                ch = self.sim_channel = f"hw_bridge-sim-{os.getpid()}-{next(_SIM_CHANNELS)}"
+                link = self.sim_link = SimLink(ch, fd)
+                dev_bus = Transport(link.daq_bus, fd=fd, bitrate=bitrate, data_bitrate=data_bitrate,
+                                    name=f"sim:{ch}")
+                self._transports.append(dev_bus)
+                self.device = device_from_description(desc, dev_bus, initial_q=q0, watchdog_timeout=sim_watchdog,
+                                                      peak_time=sim_peak_time, fd=fd)
+                self.device.serve_inline(link)
+                bus = Transport(link.bridge_bus, fd=fd, bitrate=bitrate, data_bitrate=data_bitrate,
+                                name=f"sim:{ch}")
+                self.hardware_id = f"sim (in-process link {ch})"
+            elif backend == "sim":
                 ch = self.sim_channel = f"hw_bridge-sim-{os.getpid()}-{next(_SIM_CHANNELS)}"
                 dev_bus = open_bus("virtual", ch, bitrate, fd, data_bitrate, name=f"sim:{ch}")
                 self._transports.append(dev_bus)
@@ -253,8 +276,16 @@ class BridgeNode(Node):
         qos = stream_qos(self.reliable)
         self._codec = effort_codec(names, model.effort_units)
         self._js_pub = self.create_publisher(JointState, "joint_states", qos)
+        # the 1 kHz messages in their serialized form (hw_bridge.cdr), where the
+        # middleware's encoding is the one the writer checked; message objects otherwise
+        self._js_writer = JointStateWriter(names)
+        self._js_msg = None
+        if not self._js_writer.usable:
+            self.get_logger().info(f"joint_states: publishing message objects ({self._js_writer.why_not})")
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", QoSProfile(depth=10))
-        self._sub = self.create_subscription(Float64MultiArray, "effort_command", self._on_command, qos)
+        self._n_words = STAMP_WORDS + n
+        self._words = struct.Struct(f"<{self._n_words}d")
+        self._sub = self.create_subscription(Float64MultiArray, "effort_command", self._on_command_raw, qos, raw=True)
         self._srv_enable = self.create_service(Trigger, "enable", self._on_enable)
         self._srv_estop = self.create_service(Trigger, "estop", self._on_estop)
         self._diag_timer = self.create_timer(1.0 / diag_rate, self._publish_diagnostics)
@@ -269,6 +300,15 @@ class BridgeNode(Node):
         self.core = BridgeCore(cfg, bus, on_sample=self._publish_sample, stamp0_ns=stamp0,
                                on_event=lambda level, text: self._events.append((level, text)))
         self.core.start()
+
+    def open_sim_bus(self) -> Transport:
+        """``backend:=sim``: another node on the bus between the bridge and the emulator
+        (it sees their frames and may send its own); the caller shuts it down."""
+        if self.sim_link is not None:
+            return Transport(self.sim_link.open_node(), fd=self.sim_link.fd, name=f"sim:{self.sim_channel}")
+        if self.sim_channel is None:
+            raise RuntimeError("open_sim_bus: the hardware backend has no simulated bus")
+        return open_bus("virtual", self.sim_channel, fd=self.core.cfg.fd)
 
     def _calibrated_chain(self, chain: SignalChain, names) -> SignalChain:
         n = chain.n
@@ -300,17 +340,56 @@ class BridgeNode(Node):
     # ============================================================ callbacks
     def _publish_sample(self, s) -> None:
         try:
-            self._js_pub.publish(joint_state(s.stamp_ns, self.joint_names, s.position, s.velocity, s.effort))
+            if self._js_writer.usable:
+                self._js_pub.publish(self._js_writer.fill(s.stamp_ns, s.position_list, s.velocity_list, s.effort_list))
+            else:
+                self._js_msg = joint_state(s.stamp_ns, self.joint_names, s.position, s.velocity, s.effort,
+                                           msg=self._js_msg)
+                self._js_pub.publish(self._js_msg)
         except Exception as exc:  # noqa: BLE001 - e.g. the context shutting down under the loop thread
             if rclpy.ok():
                 self.get_logger().error(f"joint_states publish failed: {exc}", throttle_duration_sec=1.0)
 
+    def _on_command_raw(self, raw: bytes) -> None:
+        """effort_command as received (serialized): the common little-endian form is read
+        in place (hw_bridge.cdr); anything else goes through rclpy's deserializer."""
+        found = locate_float64_multiarray(raw)
+        if found is None:
+            try:
+                msg = deserialize_message(raw, Float64MultiArray)
+            except Exception as exc:  # noqa: BLE001 - bytes rclpy cannot read either
+                self._command_rejected(f"layout: message cannot be deserialized ({exc})")
+                return
+            self._on_command(msg)
+            return
+        data_offset, count, off = found
+        if count != self._n_words:
+            self._command_rejected(f"wrong length {count}, expected {self._n_words}")
+            return
+        if data_offset != STAMP_WORDS:
+            self._command_rejected(f"layout.data_offset {data_offset}, expected {STAMP_WORDS}")
+            return
+        words = self._words.unpack_from(raw, off)
+        sec, nsec = words[0], words[1]
+        if not (math.isfinite(sec) and math.isfinite(nsec)) or sec < 0 or not (0 <= nsec < 1e9) \
+                or sec != int(sec) or nsec != int(nsec):
+            self._command_rejected(f"invalid stamp words ({sec!r}, {nsec!r})")
+            return
+        # NaN/Inf in the payload: the core rejects and counts it (nonfinite)
+        self._submit(int(sec) * 1_000_000_000 + int(nsec), words[STAMP_WORDS:])
+
     def _on_command(self, msg: Float64MultiArray) -> None:
         stamp, payload, reason = self._codec.decode(msg)
         if stamp is None:
-            self.core.reject(reason)
-            self.get_logger().warning(f"effort_command rejected: {reason}", throttle_duration_sec=1.0)
+            self._command_rejected(reason)
             return
+        self._submit(stamp, payload)
+
+    def _command_rejected(self, reason: str) -> None:
+        self.core.reject(reason)
+        self.get_logger().warning(f"effort_command rejected: {reason}", throttle_duration_sec=1.0)
+
+    def _submit(self, stamp: int, payload) -> None:
         why = self.core.submit(stamp, payload)
         if why:
             self.get_logger().warning(f"effort_command: {why}", throttle_duration_sec=1.0)
