@@ -182,6 +182,10 @@ class BridgeNode(Node):
                                       "the amplifier folds back to continuous current (0: no fold-back)",
                                       lo=0.0, hi=600.0)
         self._declare("sim.initial_q", _T.DOUBLE_ARRAY, "sim: initial joint position (default: description)")
+        sim_brake = self._declare("sim.holding_brake", True, "sim: the emulated robot is held at rest while its "
+                                  "amplifiers are not enabled and until the first command after enable (so a "
+                                  "robot under gravity does not fall while the stack starts). ASSUMPTION of the "
+                                  "emulation; false: it moves from the start")
         sim_inline = self._declare("sim.inline", True, "sim: the emulated DAQ answers each frame in the thread "
                                    "that sends it, over an in-process link (hw_bridge.simlink: no emulator "
                                    "thread, no hand-offs); false: the emulator on its own thread behind "
@@ -251,7 +255,8 @@ class BridgeNode(Node):
                                     name=f"sim:{ch}")
                 self._transports.append(dev_bus)
                 self.device = device_from_description(desc, dev_bus, initial_q=q0, watchdog_timeout=sim_watchdog,
-                                                      peak_time=sim_peak_time, fd=fd)
+                                                      peak_time=sim_peak_time, fd=fd,
+                                                      holding_brake=sim_brake)
                 self.device.serve_inline(link)
                 bus = Transport(link.bridge_bus, fd=fd, bitrate=bitrate, data_bitrate=data_bitrate,
                                 name=f"sim:{ch}")
@@ -261,7 +266,8 @@ class BridgeNode(Node):
                 dev_bus = open_bus("virtual", ch, bitrate, fd, data_bitrate, name=f"sim:{ch}")
                 self._transports.append(dev_bus)
                 self.device = device_from_description(desc, dev_bus, initial_q=q0, watchdog_timeout=sim_watchdog,
-                                                      peak_time=sim_peak_time, fd=fd)
+                                                      peak_time=sim_peak_time, fd=fd,
+                                                      holding_brake=sim_brake)
                 self.device.start(priority=prio)
                 bus = open_bus("virtual", ch, bitrate, fd, data_bitrate, name=f"sim:{ch}")
                 self.hardware_id = f"sim (virtual CAN {ch})"

@@ -66,7 +66,7 @@ class EmulatedDevice:
     def __init__(self, chain: SignalChain, plant, home, transport: Transport, *,
                  watchdog_timeout: float = DEFAULT_WATCHDOG, peak_time: float = DEFAULT_PEAK_TIME,
                  status_period: float = 0.1, fd: bool = False, period: float = 1e-3,
-                 clock=time.monotonic, name: str = "sim_device"):
+                 clock=time.monotonic, name: str = "sim_device", holding_brake: bool = True):
         if not (math.isfinite(watchdog_timeout) and watchdog_timeout > 0):
             raise ValueError(f"watchdog_timeout must be > 0, got {watchdog_timeout!r}")
         if P.counter_bits() != chain.daq.encoder_bits:
@@ -74,6 +74,13 @@ class EmulatedDevice:
                                 f"{P.counter_bits()}-bit counters")
         self.chain = chain
         self.plant = plant
+        # Emulated holding brakes (an ASSUMPTION of the emulation, parameter sim.holding_brake):
+        # the robot is held at rest from start-up (and from each enable) until the first command
+        # set, so a robot under gravity (Hexapod, serial arms) does not fall while the stack
+        # starts; once released it moves as commanded, and a watchdog trip or e-stop does not
+        # re-engage them (zero effort: it coasts or falls, as the hardware would).
+        self.holding_brake = bool(holding_brake)
+        self._braked = self.holding_brake
         self.n = chain.n
         self.home = np.asarray(home, dtype=float).copy()
         self._home = self.home.tolist()
@@ -302,6 +309,7 @@ class EmulatedDevice:
             if self.state != P.DEV_ENABLED:     # the plant may have failed meanwhile
                 return
         self._codes = codes
+        self._braked = False              # the first command set after enable releases the brakes
         self._update_output()
         self._last_cmd_time = now
         self._periods_since_cmd = 0
@@ -336,6 +344,8 @@ class EmulatedDevice:
             if self._plant_dead:
                 self._error(now, "plant_failure", detail=0, frame_id=0)
             else:
+                if self.state != P.DEV_ENABLED:
+                    self._braked = self.holding_brake
                 self.state = P.DEV_ENABLED
                 self._codes = [0] * self.n
                 self._pending = {}
@@ -386,6 +396,9 @@ class EmulatedDevice:
 
     def _step(self, h):
         if self._plant_dead:
+            return
+        if self._braked:
+            self.plant.qd = np.zeros(self.n)        # held at rest
             return
         try:
             self.plant.step(self._effort, h)

@@ -40,6 +40,8 @@ def build_parser(default_robot: str = "fivebar") -> argparse.ArgumentParser:
     p.add_argument("--peak-time", type=float, default=DEFAULT_PEAK_TIME,
                    help="seconds at peak current before the I^2 t fold-back (0: none)")
     p.add_argument("--initial-q", type=float, nargs="*", default=None, help="initial joint position")
+    p.add_argument("--no-holding-brake", action="store_true",
+                   help="do not hold the robot at rest until the first command after enable")
     p.add_argument("--duration", type=float, default=0.0, help="stop after this many seconds (0: run until signalled)")
     p.add_argument("--log-level", default="INFO")
     return p
@@ -69,7 +71,8 @@ def main(argv=None, default_robot: str = "fivebar") -> int:
         return 2
     try:
         device = device_from_description(desc, transport, initial_q=q0, watchdog_timeout=args.watchdog,
-                                         peak_time=args.peak_time, fd=args.fd)
+                                         peak_time=args.peak_time, fd=args.fd,
+                                         holding_brake=not args.no_holding_brake)
     except (ConfigError, ProtocolError, ValueError) as exc:
         transport.shutdown()
         print(f"sim_device: {exc}", file=sys.stderr)

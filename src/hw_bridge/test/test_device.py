@@ -357,3 +357,31 @@ def test_a_deferred_latch_answers_exactly_like_an_eager_one(fivebar):
     np.testing.assert_array_equal(qda, qdb)
     np.testing.assert_array_equal(ea, eb)
     assert fo_a.any() and (fo_a == fo_b).all()           # the fold-back did happen
+
+
+@pytest.mark.parametrize("brake", [True, False])
+def test_holding_brake_keeps_a_robot_under_gravity_at_rest_until_the_first_command(channel, brake):
+    """The emulated serial arm (vertical plane, gravity) does not fall while the stack
+    starts: held from enable until the first command set; then it moves (here under zero
+    effort: it falls). Without the brake it falls from the start."""
+    from robot_models.description import load_description
+    desc = load_description("serial2r")
+    dev = device_from_description(desc, open_bus("virtual", channel), holding_brake=brake)
+    try:
+        q0 = dev.q.copy()
+        dev.handle(control(2, lockstep=1), now=0.0)
+        for k in range(1, 41):                        # 40 ms without a command (watchdog: 50 ms)
+            dev.handle(sync(k), now=k * 1e-3)
+        moved = np.abs(dev.q - q0).max()
+        if brake:
+            assert moved == 0.0
+        else:
+            assert moved > 1e-3
+        for m in commands(2, [0, 0], 0):               # the first command set releases it
+            dev.handle(m, now=0.0405)
+        q1 = dev.q.copy()
+        for k in range(41, 81):
+            dev.handle(sync(k), now=k * 1e-3)
+        assert np.abs(dev.q - q1).max() > 1e-3         # zero effort: gravity pulls it down
+    finally:
+        dev.stop()
