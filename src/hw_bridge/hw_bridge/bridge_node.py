@@ -47,7 +47,7 @@ from robot_models.base import ConfigError
 from robot_models.description import load_description
 from robot_models.signal_chain import SignalChain
 
-from .cdr import JointStateWriter, locate_float64_multiarray
+from pose_control.cdr import JointStateWriter, locate_float64_multiarray
 from .bridge import FAULT, ESTOP, TIMEOUT, BridgeConfig, BridgeConfigError, BridgeCore
 from .device import DEFAULT_PEAK_TIME, DEFAULT_WATCHDOG, device_from_description
 from .simlink import SimLink
@@ -282,7 +282,7 @@ class BridgeNode(Node):
         qos = stream_qos(self.reliable)
         self._codec = effort_codec(names, model.effort_units)
         self._js_pub = self.create_publisher(JointState, "joint_states", qos)
-        # the 1 kHz messages in their serialized form (hw_bridge.cdr), where the
+        # the 1 kHz messages in their serialized form (pose_control.cdr), where the
         # middleware's encoding is the one the writer checked; message objects otherwise
         self._js_writer = JointStateWriter(names)
         self._js_msg = None
@@ -358,7 +358,7 @@ class BridgeNode(Node):
 
     def _on_command_raw(self, raw: bytes) -> None:
         """effort_command as received (serialized): the common little-endian form is read
-        in place (hw_bridge.cdr); anything else goes through rclpy's deserializer."""
+        in place (pose_control.cdr); anything else goes through rclpy's deserializer."""
         found = locate_float64_multiarray(raw)
         if found is None:
             try:

@@ -75,8 +75,10 @@ class ControllerNode(Node):
         self.cmd_pub = self.create_publisher(Float64MultiArray, "effort_command", qos)
         # monitoring stream, off the control path: reliable and queued so recorders miss nothing
         self.state_pub = self.create_publisher(Float64MultiArray, "controller_state", 200)
-        self.create_subscription(Float64MultiArray, "pose", self.on_pose, qos)
-        self.create_subscription(Float64MultiArray, "desired", self.on_desired, stream_qos(reliable, depth=4))
+        # raw subscriptions: the bytes are read in place (pose_control.cdr)
+        self.create_subscription(Float64MultiArray, "pose", self.on_pose, qos, raw=True)
+        self.create_subscription(Float64MultiArray, "desired", self.on_desired, stream_qos(reliable, depth=4),
+                                 raw=True)
         self.create_service(Trigger, "~/reset", self.on_reset)
         self.diag_pub = self.create_publisher(common.DiagnosticArray, "/diagnostics", 10)
         self.create_timer(0.5, self.publish_diagnostics)
@@ -94,21 +96,22 @@ class ControllerNode(Node):
         self.ctrl.reset()
 
     # ------------------------------------------------------------------ inputs
-    def on_pose(self, msg):
-        stamp, payload, why = self.pose_codec.decode(msg)
+    def on_pose(self, raw):
+        stamp, payload, why = self.pose_codec.decode_raw(raw)
         if stamp is None:
             return self._reject(f"pose rejected: {why}")
         self.pose = (stamp, payload)
         self.step()
 
-    def on_desired(self, msg):
-        stamp, payload, why = self.desired_codec.decode(msg)
+    def on_desired(self, raw):
+        stamp, payload, why = self.desired_codec.decode_raw(raw)
         if stamp is None:
             return self._reject(f"desired rejected: {why}")
         self.desired[stamp] = payload
         if len(self.desired) > 8:
             del self.desired[min(self.desired)]
-        self.step()
+        if self.pose is not None and self.pose[0] == stamp:
+            self.step()              # the pose of this sample came first and waited for it
 
     def _reject(self, reason):
         self.counts["rejected_inputs"] += 1
@@ -149,7 +152,7 @@ class ControllerNode(Node):
             self.last_command = None
             self._say(f"no command for sample {ps}: {out.reason}")
             return
-        cmd = self.effort_codec.encode(ps, out.tau)
+        cmd = self.effort_codec.serialized(ps, out.tau)
         self.cmd_pub.publish(cmd)
         self.last_command = cmd
         self.counts["commands"] += 1
@@ -164,7 +167,7 @@ class ControllerNode(Node):
         internal = self.ctrl.internal_state()
         if internal:
             sp[5 * n:] = np.concatenate(list(internal.values()))
-        self.state_pub.publish(self.state_codec.encode_reused(ps, sp))
+        self.state_pub.publish(self.state_codec.serialized(ps, sp))
         self.compute_us.add((time.perf_counter_ns() - t0) / 1e3)
 
     def on_reset(self, request, response):

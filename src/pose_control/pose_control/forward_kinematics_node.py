@@ -18,7 +18,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from . import common
-from .messages import check_joint_state, joint_state, pose_codec, stamp_to_ns
+from .messages import JointStateInput, joint_state, pose_codec
 from .node_main import run, stream_qos
 
 
@@ -46,15 +46,17 @@ class ForwardKinematicsNode(Node):
         qos = stream_qos(reliable)
         self.pose_pub = self.create_publisher(Float64MultiArray, "pose", qos)
         self.config_pub = self.create_publisher(JointState, "configuration", qos)
-        self.sub = self.create_subscription(JointState, "joint_states", self.on_joint_states, qos)
+        self.js_in = JointStateInput(m.joint_names)
+        # raw: the bytes are read in place (pose_control.cdr), rclpy's message objects cost ~10x
+        self.sub = self.create_subscription(JointState, "joint_states", self.on_joint_states, qos, raw=True)
         self.diag_pub = self.create_publisher(common.DiagnosticArray, "/diagnostics", 10)
         self.create_timer(0.5, self.publish_diagnostics)
         # compile / load the kernels now, not on the first live sample
         m.state_from_joints(m.home(), np.zeros(m.n))
 
-    def on_joint_states(self, msg: JointState):
+    def on_joint_states(self, raw: bytes):
         t0 = time.perf_counter_ns()
-        q, qd, why = check_joint_state(msg, self.model.joint_names)
+        stamp, q, qd, why = self.js_in.read(raw)
         if q is None:
             self.rejected += 1
             self._warn(f"joint_states rejected: {why}")
@@ -71,8 +73,7 @@ class ForwardKinematicsNode(Node):
         p[n:2 * n] = st.chi_dot
         p[2 * n:2 * n + mm] = st.rho
         p[2 * n + mm:] = st.rho_dot
-        stamp = stamp_to_ns(msg.header.stamp)
-        self.pose_pub.publish(self.codec.encode_reused(stamp, p))
+        self.pose_pub.publish(self.codec.serialized(stamp, p))
         if self.published % self.config_divider == 0:
             self.config_msg = joint_state(stamp, self.names, st.rho, st.rho_dot, [], self.config_msg)
             self.config_pub.publish(self.config_msg)

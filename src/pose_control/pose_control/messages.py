@@ -53,6 +53,35 @@ class ArrayCodec:
         self.layout = MultiArrayLayout(dim=dims, data_offset=STAMP_WORDS)
         self._buf = np.zeros(STAMP_WORDS + self.size)
 
+    def serialized(self, stamp_ns: int, payload) -> bytes | Float64MultiArray:
+        """The message as CDR bytes (``publisher.publish`` sends them as they are) or, where
+        the middleware's encoding is not the one :mod:`pose_control.cdr` writes, as an
+        object.  At 1 kHz on this project's machines the bytes cost about half."""
+        w = self.__dict__.get("_writer")
+        if w is None:
+            from .cdr import Float64MultiArrayWriter
+            w = self._writer = Float64MultiArrayWriter(self.layout, STAMP_WORDS + self.size)
+        if not w.usable:
+            return self.encode_reused(stamp_ns, payload)
+        buf = self._buf
+        buf[0] = stamp_ns // 1_000_000_000
+        buf[1] = stamp_ns % 1_000_000_000
+        buf[STAMP_WORDS:] = payload
+        return w.fill(buf.tolist())
+
+    def decode_raw(self, raw: bytes) -> tuple[int | None, np.ndarray | None, str]:
+        """:meth:`decode` of a serialized message (a ``raw=True`` subscription)."""
+        from .cdr import parse_float64_multiarray
+        parsed = parse_float64_multiarray(raw)
+        if parsed is None:
+            from rclpy.serialization import deserialize_message
+            try:
+                return self.decode(deserialize_message(raw, Float64MultiArray))
+            except Exception as exc:  # noqa: BLE001 - anything malformed is a rejection
+                return None, None, f"not a Float64MultiArray: {exc}"
+        data_offset, data = parsed
+        return self._check(data_offset, data)
+
     def encode(self, stamp_ns: int, payload: np.ndarray) -> Float64MultiArray:
         """A new message (safe to keep, e.g. to re-send it)."""
         msg = Float64MultiArray()
@@ -80,11 +109,14 @@ class ArrayCodec:
     def decode(self, msg: Float64MultiArray) -> tuple[int | None, np.ndarray | None, str]:
         """(stamp_ns, payload (size,), "") or (None, None, reason)."""
         data = msg.data
-        if len(data) != STAMP_WORDS + self.size:
-            return None, None, f"wrong length {len(data)}, expected {STAMP_WORDS + self.size}"
-        if msg.layout.data_offset != STAMP_WORDS:
-            return None, None, f"layout.data_offset {msg.layout.data_offset}, expected {STAMP_WORDS}"
         arr = np.frombuffer(data, dtype=np.float64) if isinstance(data, array) else np.asarray(data, dtype=float)
+        return self._check(msg.layout.data_offset, arr)
+
+    def _check(self, data_offset, arr) -> tuple[int | None, np.ndarray | None, str]:
+        if arr.shape[0] != STAMP_WORDS + self.size:
+            return None, None, f"wrong length {arr.shape[0]}, expected {STAMP_WORDS + self.size}"
+        if data_offset != STAMP_WORDS:
+            return None, None, f"layout.data_offset {data_offset}, expected {STAMP_WORDS}"
         sec, nsec = arr[0], arr[1]
         if not (math.isfinite(sec) and math.isfinite(nsec)) or sec < 0 or not (0 <= nsec < 1e9) \
                 or sec != int(sec) or nsec != int(nsec):
@@ -154,6 +186,37 @@ def _as_array(values) -> np.ndarray:
     if isinstance(values, array):
         return np.frombuffer(values, dtype=np.float64)
     return np.asarray(values, dtype=float)
+
+
+class JointStateInput:
+    """Decodes ``joint_states`` received as bytes (a ``raw=True`` subscription).
+
+    The bridge's messages (these names, in order, n values each) are read in place
+    (:class:`pose_control.cdr.JointStateReader`); anything else is deserialized and
+    checked by :func:`check_joint_state`.  ``read(raw)`` -> (stamp_ns, q, q_dot, "") or
+    (None, None, None, reason)."""
+
+    def __init__(self, names):
+        from .cdr import JointStateReader
+        self.names = list(names)
+        self.reader = JointStateReader(names)
+
+    def read(self, raw):
+        got = self.reader.read(raw)
+        if got is not None:
+            stamp, pos, vel, _ = got
+            if math.isfinite(float(pos @ pos + vel @ vel)):
+                return stamp, pos.copy(), vel.copy(), ""
+            return None, None, None, "position or velocity contains NaN or Inf"
+        from rclpy.serialization import deserialize_message
+        try:
+            msg = deserialize_message(raw, JointState)
+        except Exception as exc:  # noqa: BLE001
+            return None, None, None, f"not a JointState: {exc}"
+        pos, vel, why = check_joint_state(msg, self.names)
+        if pos is None:
+            return None, None, None, why
+        return stamp_to_ns(msg.header.stamp), pos, vel, ""
 
 
 def check_joint_state(msg: JointState, names) -> tuple[np.ndarray | None, np.ndarray | None, str]:

@@ -15,6 +15,7 @@ from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray
 
+from .cdr import parse_float64_multiarray
 from .messages import STAMP_WORDS
 
 
@@ -36,11 +37,16 @@ class Recorder(Node):
         self.diag_levels: dict[str, int] = {}
         self.create_subscription(Float64MultiArray, "controller_state", self.on_state,
                                  QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000,
-                                            reliability=ReliabilityPolicy.RELIABLE))
+                                            reliability=ReliabilityPolicy.RELIABLE), raw=True)
         self.create_subscription(DiagnosticArray, "/diagnostics", self.on_diagnostics, 100)
 
-    def on_state(self, msg):
-        data = msg.data
+    def on_state(self, raw):
+        parsed = parse_float64_multiarray(raw)
+        if parsed is None:
+            from rclpy.serialization import deserialize_message
+            data = np.asarray(deserialize_message(raw, Float64MultiArray).data, dtype=float)
+        else:
+            data = parsed[1]
         stamp = int(data[0]) * 1_000_000_000 + int(data[1])
         if self.t0 is None:
             self.t0 = stamp

@@ -26,7 +26,7 @@ from robot_models.base import ConfigError
 from robot_models.trajectories import TrajectoryError, make_trajectory
 
 from . import common
-from .messages import check_joint_state, desired_codec, stamp_to_ns
+from .messages import JointStateInput, desired_codec
 from .node_main import NodeConfigError, run, stream_qos
 
 SCALAR_KEYS = ("radius", "omega", "kappa", "duration", "move_time")
@@ -80,15 +80,19 @@ class TrajectoryNode(Node):
         self.last_reason = ""
         self.throttle = common.Throttle()
         self.pub = self.create_publisher(Float64MultiArray, "desired", stream_qos(reliable, depth=4))
-        self.sub = self.create_subscription(JointState, "joint_states", self.on_joint_states, stream_qos(reliable))
+        self.js_in = JointStateInput(m.joint_names)
+        self.sub = self.create_subscription(JointState, "joint_states", self.on_joint_states, stream_qos(reliable),
+                                            raw=True)
         self.diag_pub = self.create_publisher(common.DiagnosticArray, "/diagnostics", 10)
         self.create_timer(0.5, self.publish_diagnostics)
         self.start_chi = self.traj.sample(0.0)[0]
 
-    def on_joint_states(self, msg: JointState):
-        stamp = stamp_to_ns(msg.header.stamp)
+    def on_joint_states(self, raw: bytes):
+        stamp, q, _, why = self.js_in.read(raw)
+        if stamp is None:
+            self._reject(f"joint_states rejected: {why}")
+            return
         if self.t0_ns is None:
-            q, _, why = check_joint_state(msg, self.model.joint_names)
             if q is None:
                 self._reject(f"joint_states rejected: {why}")
                 return
@@ -111,7 +115,7 @@ class TrajectoryNode(Node):
 
     def _publish(self, stamp):
         self.traj.sample_flat((stamp - self.t0_ns) * 1e-9, self.buf)
-        self.pub.publish(self.codec.encode_reused(stamp, self.buf))
+        self.pub.publish(self.codec.serialized(stamp, self.buf))
         self.last_published = stamp
         self.published += 1
 

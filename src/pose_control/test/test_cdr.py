@@ -1,4 +1,4 @@
-"""hw_bridge.cdr against rclpy's own serialization: the JointState the bridge writes
+"""pose_control.cdr against rclpy's own serialization: the JointState the bridge writes
 as bytes is the message rclpy writes, and the Float64MultiArray reader returns what
 rclpy reads."""
 import numpy as np
@@ -10,7 +10,7 @@ from rclpy.serialization import deserialize_message, serialize_message  # noqa: 
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout  # noqa: E402
 
-from hw_bridge.cdr import JointStateWriter, parse_float64_multiarray  # noqa: E402
+from pose_control.cdr import JointStateWriter, parse_float64_multiarray  # noqa: E402
 
 finite = st.floats(allow_nan=False, allow_infinity=False, width=64)
 names = st.lists(st.text(alphabet="abcdefghijklmnopqrstuvwxyz_0123456789", min_size=1, max_size=12),
@@ -72,3 +72,34 @@ def test_float64_multiarray_reader_declines_what_it_does_not_know():
     assert parse_float64_multiarray(raw[:-8]) is None                      # truncated data
     assert parse_float64_multiarray(raw[:6]) is None
     assert parse_float64_multiarray(b"") is None
+
+
+def test_float64_multiarray_writer_matches_rclpy_and_reads_back():
+    from rclpy.serialization import deserialize_message
+    from std_msgs.msg import Float64MultiArray
+
+    from pose_control.cdr import Float64MultiArrayWriter
+    from pose_control.messages import desired_codec
+    codec = desired_codec(["x", "y"], ["m", "m"])
+    w = Float64MultiArrayWriter(codec.layout, 2 + codec.size)
+    assert w.usable, w.why_not
+    vals = [3.0, 5.0, 0.1, -0.2, 1e-9, 2.5, -3.5, 7.0]
+    back = deserialize_message(w.fill(vals), Float64MultiArray)
+    assert list(back.data) == vals and back.layout.dim[0].label == codec.layout.dim[0].label
+    assert codec.decode_raw(w.fill(vals))[0] == 3 * 10**9 + 5
+
+
+def test_joint_state_reader_reads_what_the_bridge_writes_and_refuses_the_rest():
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import JointState
+
+    from pose_control.cdr import JointStateReader, JointStateWriter
+    names = ("q1", "q2")
+    raw = JointStateWriter(names).fill(1_500_000_000_123, [0.1, 0.2], [-1.0, 2.0], [0.01, 0.02])
+    stamp, pos, vel, eff = JointStateReader(names).read(raw)
+    assert stamp == 1_500_000_000_123 and pos.tolist() == [0.1, 0.2] and vel.tolist() == [-1.0, 2.0]
+    assert eff.tolist() == [0.01, 0.02]
+    assert JointStateReader(("q2", "q1")).read(raw) is None           # other names or order
+    other = JointState(name=["q1", "q2"], position=[0.1, 0.2], velocity=[1.0], effort=[0.0, 0.0])
+    assert JointStateReader(names).read(serialize_message(other)) is None  # wrong length arrays
+    assert JointStateReader(names).read(b"\x00\x01\x00\x00" + b"\xff" * 40) is None

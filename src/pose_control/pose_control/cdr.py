@@ -1,4 +1,4 @@
-"""The bridge's two 1 kHz messages in their serialized (CDR) form, without message objects.
+"""The stack's 1 kHz messages in their serialized (CDR) form, without message objects.
 
 Why (docs/PROTOCOL.md, "Performance of the realtime mode"): building a ``sensor_msgs/JointState`` and publishing it
 costs ~100 us of CPU right after the loop's 1 ms sleep on this project's machines,
@@ -179,3 +179,105 @@ def locate_float64_multiarray(raw: bytes):
         return data_offset, count, off
     except (struct.error, ValueError, IndexError):
         return None
+
+
+def _layout_bytes(layout) -> bytes:
+    """CDR of a ``std_msgs/MultiArrayLayout`` starting right after the 4-byte header."""
+    body = bytearray()
+
+    def pad(k):
+        body.extend(b"\x00" * (_align(len(body), k) - len(body)))
+
+    body += _U32.pack(len(layout.dim))
+    for d in layout.dim:
+        raw = d.label.encode("utf-8") + b"\x00"
+        pad(4)
+        body += _U32.pack(len(raw)) + raw
+        pad(4)
+        body += struct.pack("<II", d.size, d.stride)
+    pad(4)
+    body += _U32.pack(layout.data_offset)
+    return bytes(body)
+
+
+class Float64MultiArrayWriter:
+    """Serialized ``std_msgs/Float64MultiArray`` of a fixed layout and data length.
+
+    ``fill(values)`` writes the ``count`` doubles and returns the message as bytes, for
+    ``publisher.publish(bytes)``.  Checked at construction against rclpy's own
+    serialization; where it differs :attr:`usable` is False (publish objects instead)."""
+
+    def __init__(self, layout, count: int):
+        self.count = int(count)
+        body = bytearray(_layout_bytes(layout))
+        body += _U32.pack(self.count)
+        if self.count:
+            body.extend(b"\x00" * (_align(len(body), 8) - len(body)))
+        self._off = 4 + len(body)
+        body += b"\x00" * (8 * self.count)
+        self._buf = bytearray(CDR_LE + b"\x00\x00" + bytes(body))
+        self._pack = struct.Struct(f"<{self.count}d").pack_into
+        self._layout = layout
+        self.usable, self.why_not = self._check()
+
+    def fill(self, values) -> bytes:
+        self._pack(self._buf, self._off, *values)
+        return bytes(self._buf)
+
+    def _check(self) -> tuple[bool, str]:
+        try:
+            from rclpy.serialization import deserialize_message, serialize_message
+            from std_msgs.msg import Float64MultiArray
+        except ImportError as exc:  # pragma: no cover
+            return False, f"rclpy not importable: {exc}"
+        vals = (np.arange(self.count) * 0.37 - 1.5).tolist()
+        mine = self.fill(vals)
+        ref = Float64MultiArray()
+        ref.layout = self._layout
+        ref.data = vals
+        try:
+            theirs = serialize_message(ref)
+            back = deserialize_message(mine, Float64MultiArray)
+        except Exception as exc:  # noqa: BLE001
+            return False, f"serialization check failed: {exc!r}"
+        if len(theirs) != len(mine) or theirs[:4] != mine[:4]:
+            return False, f"the middleware writes {len(theirs)} bytes with header {theirs[:4].hex()}"
+        located = locate_float64_multiarray(theirs)
+        if located is None or located[2] != self._off or theirs[self._off:] != mine[self._off:]:
+            return False, "the middleware's serialization differs"
+        if list(back.data) != vals or back.layout.data_offset != self._layout.data_offset:
+            return False, "the bytes do not read back as the message"
+        return True, ""
+
+
+class JointStateReader:
+    """Reads a serialized ``sensor_msgs/JointState`` with known joint names.
+
+    ``read(raw)`` returns (stamp_ns, position, velocity, effort) as float arrays when
+    the bytes are the little-endian form with exactly these names in this order and
+    ``n`` values in each array, else None (the caller then deserializes with rclpy and
+    checks it the slow way, which names any problem)."""
+
+    def __init__(self, names):
+        self.names = tuple(str(x) for x in names)
+        self.n = n = len(self.names)
+        w = JointStateWriter(self.names)       # the same byte layout as the bridge writes
+        tpl = bytes(w._buf)
+        self._size = len(tpl)
+        self._offsets = op, ov, oe = w._offsets
+        # the bytes that are the same in every such message: frame_id, names, counts, padding
+        self._constant = [(a, b, tpl[a:b]) for a, b in ((12, op), (op + 8 * n, ov), (ov + 8 * n, oe))]
+        self._dt = np.dtype("<f8")
+
+    def read(self, raw):
+        if len(raw) != self._size or raw[:2] != CDR_LE:
+            return None
+        for a, b, blob in self._constant:
+            if raw[a:b] != blob:
+                return None
+        sec, nsec = _STAMP.unpack_from(raw, 4)
+        op, ov, oe = self._offsets
+        n = self.n
+        dt = self._dt
+        return (sec * 1_000_000_000 + nsec, np.frombuffer(raw, dt, n, op), np.frombuffer(raw, dt, n, ov),
+                np.frombuffer(raw, dt, n, oe))
