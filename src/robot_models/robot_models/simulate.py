@@ -19,7 +19,7 @@ from .controllers import CONTROLLER_ORDER, check_controller_name, make_controlle
 from .description import available_robots, load_description
 from .report import metrics, write_metrics, write_plots, write_summary
 from .simulation import run_closed_loop
-from .trajectories import TrajectoryError, make_trajectory
+from .trajectories import TrajectoryError, make_trajectory, with_duration
 
 
 def build_run(desc, controller_name: str, duration: float | None, hardware_effects: bool,
@@ -28,7 +28,12 @@ def build_run(desc, controller_name: str, duration: float | None, hardware_effec
     check_controller_name(controller_name)
     model = desc.model
     traj = make_trajectory(desc.trajectory, model.n)
-    duration = traj.duration if duration is None else float(duration)
+    if duration is None:
+        duration = traj.duration
+    else:
+        # the run's length is the trajectory's, as the ROS bringup sets trajectory.duration
+        duration = float(duration)
+        traj = with_duration(traj, duration)
     traj.validate(model)
     effort_limit = desc.chain.effort_limit if (hardware_effects and desc.chain is not None) else None
     ctrl = make_controller(controller_name, model, desc.gains_for(controller_name), effort_limit)

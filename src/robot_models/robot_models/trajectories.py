@@ -33,6 +33,7 @@ def sample_kernel(kind, params, n, t, out):
     """
     if kind == RAMPED_HARMONIC:
         w, k, dur = params[0], params[1], params[2]
+        hold = t > dur                   # after the end: hold the last pose, at rest
         t = min(max(t, 0.0), dur)
         ex = math.exp(-k * t * t * t)
         s = 1.0 - ex
@@ -47,8 +48,8 @@ def sample_kernel(kind, params, n, t, out):
             h1 = w * (-a * sn + b * c)
             h2 = -w * w * (a * c + b * sn)
             out[i] = params[3 + i] + s * h
-            out[n + i] = s1 * h + s * h1
-            out[2 * n + i] = s2 * h + 2.0 * s1 * h1 + s * h2
+            out[n + i] = 0.0 if hold else s1 * h + s * h1
+            out[2 * n + i] = 0.0 if hold else s2 * h + 2.0 * s1 * h1 + s * h2
     else:
         T = params[0]
         u = min(max(t, 0.0), T) / T
@@ -76,7 +77,8 @@ def _vec(v, n, where):
 
 
 class Trajectory:
-    """chi_d(t) for t in [0, duration]; after ``duration`` the last sample holds."""
+    """chi_d(t) for t in [0, duration]; after ``duration`` the last pose holds, at rest
+    (zero velocity and acceleration)."""
 
     n: int
     duration: float
@@ -202,6 +204,17 @@ class PointToPoint(Trajectory):
             raise ConfigError("trajectory.duration: must be >= move_time")
         self.kind = POINT_TO_POINT
         self.params = np.concatenate([[self.move_time, self.duration], self.start, self.goal])
+
+
+def with_duration(traj: Trajectory, duration: float) -> Trajectory:
+    """The same motion run for ``duration`` s (a periodic motion simply goes on)."""
+    if not (duration > 0 and math.isfinite(duration)):
+        raise ConfigError(f"trajectory duration: must be > 0, got {duration!r}")
+    if isinstance(traj, RampedHarmonic):
+        return RampedHarmonic(traj.chi0, traj.A, traj.B, traj.C, traj.omega, traj.kappa, duration)
+    if isinstance(traj, PointToPoint):
+        return PointToPoint(traj.start, traj.goal, traj.move_time, max(duration, traj.move_time))
+    raise ConfigError(f"trajectory: cannot change the duration of {type(traj).__name__}")
 
 
 def make_trajectory(spec: dict, n: int) -> Trajectory:

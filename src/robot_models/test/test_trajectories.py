@@ -86,3 +86,22 @@ def test_bad_trajectory_specs():
         make_trajectory({"kind": "point_to_point", "start": [0, 0.1], "goal": [0, 0.12], "move_time": 2}, 6)
     with pytest.raises(ConfigError, match="unexpected keyword"):
         make_trajectory({"kind": "circle", "radius": 1, "foo": 2}, 2)
+
+
+def test_after_the_end_the_last_pose_holds_at_rest():
+    chi_end = THESIS.sample(19.0)[0]
+    chi, chid, chidd = THESIS.sample(25.0)
+    np.testing.assert_allclose(chi, chi_end)
+    np.testing.assert_allclose(chid, 0.0)
+    np.testing.assert_allclose(chidd, 0.0)
+    assert np.linalg.norm(THESIS.sample(18.9)[1]) > 0.01
+
+
+def test_with_duration_continues_the_motion():
+    from robot_models.trajectories import with_duration
+    longer = with_duration(THESIS, 60.0)
+    for t in (3.0, 18.0, 40.0):
+        if t <= 19.0:
+            np.testing.assert_allclose(longer.sample(t)[0], THESIS.sample(t)[0])
+    s = 1 - math.exp(-10 * 40.0 ** 3)
+    np.testing.assert_allclose(longer.sample(40.0)[0], [0.04 * s * (1 - math.cos(40.0)), 0.127 - 0.04 * s * math.sin(40.0)])
