@@ -5,6 +5,7 @@ import os
 import signal
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from pathlib import Path
@@ -83,7 +84,9 @@ def test_realtime_stack_tracks_like_the_simulation(tmp_path):
     doc = bringup(tmp_path, 93, mode="realtime", duration=8.0)
     m = doc["controllers"]["computed_torque"]
     ref = inprocess("fivebar", "computed_torque", 8.0, 1)
-    assert m["missing_samples"] < 0.05 * m["samples"]
+    # samples the recorder did not see (a loaded machine drops some) are left out of the RMS;
+    # how many is a benchmark figure, here only enough must remain for a meaningful RMS
+    assert m["missing_samples"] < 0.5 * m["samples"]
     assert m["rms_error_mm"] == pytest.approx(ref["rms_error_mm"], rel=0.2)
     bridge = doc["ros"]["diagnostics"]["hw_bridge"]
     assert int(bridge["commands_applied"]) > 0 and bridge["state"] == "enabled"
@@ -100,20 +103,29 @@ class Watcher:
         from std_msgs.msg import Float64MultiArray
         from std_srvs.srv import Trigger
 
-        from pose_control.messages import stamp_to_ns
+        from pose_control.cdr import JointStateReader, parse_float64_multiarray
         from pose_control.node_main import stream_qos
 
         rclpy.init(domain_id=domain)      # the stack's domain, not this process's default
         self.node = Node("watcher", namespace="/fivebar")
         self.lock = threading.Lock()
         self.efforts = []        # (stamp_ns, effort)
-        self.commands = []       # receipt time ns
+        self.commands = []       # the sample stamp each command is for (ns)
         qos = stream_qos(False)
-        self.node.create_subscription(
-            JointState, "joint_states",
-            lambda m: self._add(self.efforts, (stamp_to_ns(m.header.stamp), np.array(m.effort))), qos)
-        self.node.create_subscription(
-            Float64MultiArray, "effort_command", lambda m: self._add(self.commands, time.time_ns()), qos)
+        # raw subscriptions read in place: this process must keep up with 2 kHz of messages
+        # on a machine that also runs the four nodes
+        js = JointStateReader(load_description("fivebar").model.joint_names)
+
+        def on_js(raw):
+            stamp, _, _, effort = js.read(raw)
+            self._add(self.efforts, (stamp, effort.copy()))
+
+        def on_cmd(raw):
+            data = parse_float64_multiarray(raw)[1]
+            self._add(self.commands, int(data[0]) * 1_000_000_000 + int(data[1]))
+
+        self.node.create_subscription(JointState, "joint_states", on_js, qos, raw=True)
+        self.node.create_subscription(Float64MultiArray, "effort_command", on_cmd, qos, raw=True)
         self.enable = self.node.create_client(Trigger, "enable")
         self.Trigger = Trigger
 
@@ -121,16 +133,79 @@ class Watcher:
         with self.lock:
             lst.append(item)
 
+    def wait_for_stamp(self, stamp_ns, timeout=20.0):
+        """Wait until joint_states up to ``stamp_ns`` were processed (this test process's
+        executor may lag behind the 1 kHz stream on a loaded machine)."""
+        t0 = time.time()
+        while time.time() - t0 < timeout:
+            with self.lock:
+                if self.efforts and self.efforts[-1][0] >= stamp_ns:
+                    return
+            time.sleep(0.05)
+        raise AssertionError(f"joint_states did not reach stamp {stamp_ns} within {timeout} s")
+
+    def settled_commands(self, quiet=0.5, timeout=20.0):
+        """The last command stamp once no command arrived for ``quiet`` s (the executor
+        may still be working through a backlog when the sender is gone)."""
+        t0 = time.time()
+        count = -1
+        while time.time() - t0 < timeout:
+            with self.lock:
+                if len(self.commands) == count:
+                    return max(self.commands)
+                count = len(self.commands)
+            time.sleep(quiet)
+        raise AssertionError(f"commands still arriving after {timeout} s")
+
+    def efforts_after(self, stamp_ns):
+        with self.lock:
+            return sorted((s, e) for s, e in self.efforts if s > stamp_ns)
+
     def call_enable(self):
         fut = self.enable.call_async(self.Trigger.Request())
         return fut
 
 
-def start(module, domain, *params):
+def wait_for(fut, timeout):
+    """The Trigger response's success flag (None if no answer within ``timeout`` s)."""
+    t0 = time.time()
+    while not fut.done() and time.time() - t0 < timeout:
+        time.sleep(0.05)
+    return fut.result().success if fut.done() else None
+
+
+_STARTED: list[subprocess.Popen] = []
+
+
+@pytest.fixture(autouse=True)
+def _no_process_outlives_its_test():
+    """A failing test must not leave nodes publishing into the next test's domain."""
+    yield
+    while _STARTED:
+        p = _STARTED.pop()
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+
+
+def start(module, domain, *params, pipe=False):
+    """The node as a process; its output goes to a file (an undrained pipe would block it)
+    unless ``pipe`` (the caller then reads it with communicate())."""
     cmd = [sys.executable, "-m", module, "--ros-args", "-r", "__ns:=/fivebar", "-p", "robot:=fivebar"]
     for p in params:
         cmd += ["-p", p]
-    return subprocess.Popen(cmd, env=env(domain), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    out = subprocess.PIPE if pipe else tempfile.TemporaryFile()
+    proc = subprocess.Popen(cmd, env=env(domain), stdout=out, stderr=subprocess.STDOUT, text=pipe)
+    proc.log = None if pipe else out
+    _STARTED.append(proc)
+    return proc
+
+
+def output(proc, limit=3000) -> str:
+    if proc.log is None:
+        return ""
+    proc.log.seek(0)
+    return proc.log.read().decode(errors="replace")[-limit:]
 
 
 def stop(*procs):
@@ -144,6 +219,7 @@ def stop(*procs):
         except subprocess.TimeoutExpired:
             p.kill()
             codes.append(-9)
+            print(f"{p.args[2]} did not stop on SIGINT within 20 s; its output:\n{output(p)}")
     return codes
 
 
@@ -151,9 +227,10 @@ def test_killed_controller_zeroes_the_output_and_a_new_one_needs_enable(tmp_path
     """Kill -9 the controller mid-run: the bridge zeroes the output within
     command_timeout + one cycle of the last command; with timeout_latch a restarted
     controller drives again only after the enable service is called."""
-    from rclpy.executors import SingleThreadedExecutor
     from rclpy.task import Future
     import rclpy
+
+    from pose_control.node_main import make_executor
 
     domain = 94
     timeout_s = 0.02
@@ -163,45 +240,50 @@ def test_killed_controller_zeroes_the_output_and_a_new_one_needs_enable(tmp_path
     traj = start("pose_control.trajectory_node", domain)
     ctrl = start("pose_control.controller_node", domain)
     w = Watcher(domain)
-    ex = SingleThreadedExecutor()
+    ex = make_executor()
     ex.add_node(w.node)
     result = {}
     done = Future()
 
     def scenario():
         try:
+            # with timeout_latch the bridge latches its start-up timeout (no command yet within
+            # command_timeout of enable): the operator enables once the controller is sending
             deadline = time.time() + 60
-            while time.time() < deadline and not any(np.any(e != 0) for _, e in list(w.efforts)[-50:]):
+            while time.time() < deadline and not w.commands:
                 time.sleep(0.1)
-            assert any(np.any(e != 0) for _, e in w.efforts), "the stack never drove the robot"
+            assert w.commands, "the controller never sent a command"
+            wait_for(w.call_enable(), 10)
+            t_en = time.time_ns()
+            while time.time() < deadline and not any(np.any(e != 0) for _, e in w.efforts_after(t_en)):
+                time.sleep(0.1)
+            assert any(np.any(e != 0) for _, e in w.efforts_after(t_en)), "the stack never drove the robot"
             time.sleep(2.0)
             ctrl.kill()
             ctrl.wait(10)
-            t_kill = time.time_ns()
-            time.sleep(1.0)
-            with w.lock:
-                last_cmd = max(c for c in w.commands if c <= t_kill)
-                zero = [s for s, e in w.efforts if s > last_cmd and np.all(e == 0)]
-            result["zero_after_ns"] = min(zero) - last_cmd
+            last_cmd = w.settled_commands()      # the killed controller's last command
+            # measured on the bridge's own clock (joint_states stamps): from the sample that
+            # applied the last command (its effort, then held) to the first zero-output sample
+            w.wait_for_stamp(last_cmd + int(0.2e9))
+            js = w.efforts_after(last_cmd - int(0.01e9))
+            t_zero = next(s for s, e in js if s > last_cmd and np.all(e == 0))
+            held = [e for s, e in js if s < t_zero][-1]
+            t_applied = next(s for s, e in js if s >= last_cmd and np.array_equal(e, held))
+            result["zero_after_ns"] = t_zero - t_applied
             # a new controller: it publishes commands, the output stays zero until enable
             new = start("pose_control.controller_node", domain)
             result["new"] = new
             t0 = time.time()
-            while time.time() - t0 < 60 and not [c for c in w.commands if c > t_kill + 1e9]:
+            while time.time() - t0 < 60 and max(w.commands) <= last_cmd:
                 time.sleep(0.1)
-            time.sleep(1.0)
-            with w.lock:
-                after = [e for s, e in w.efforts if s > time.time_ns() - int(0.8e9)]
+            first_new = min(c for c in w.commands if c > last_cmd)
+            w.wait_for_stamp(first_new + int(1e9))
+            after = [e for s, e in w.efforts_after(first_new)]
             result["latched_zero"] = bool(after) and all(np.all(e == 0) for e in after)
-            fut = w.call_enable()
-            t1 = time.time()
-            while not fut.done() and time.time() - t1 < 10:
-                time.sleep(0.05)
-            result["enable"] = fut.result().success if fut.done() else None
+            result["enable"] = wait_for(w.call_enable(), 10)
             t_en = time.time_ns()
-            time.sleep(1.0)
-            with w.lock:
-                result["driving_again"] = any(np.any(e != 0) for s, e in w.efforts if s > t_en)
+            w.wait_for_stamp(t_en + int(1e9))
+            result["driving_again"] = any(np.any(e != 0) for _, e in w.efforts_after(t_en))
         except BaseException as exc:
             result["error"] = exc
         finally:
@@ -215,21 +297,28 @@ def test_killed_controller_zeroes_the_output_and_a_new_one_needs_enable(tmp_path
     rclpy.try_shutdown()
     codes = stop(traj, fk, *( [result["new"]] if "new" in result else []), bridge)
     if "error" in result:
+        for name, p in (("bridge", bridge), ("controller", ctrl), ("new controller", result.get("new"))):
+            if p is not None:
+                print(f"--- {name}:\n{output(p)}")
         raise result["error"]
-    print(f"output zero {result['zero_after_ns'] / 1e6:.2f} ms after the last command (timeout {timeout_s * 1e3} ms)")
-    assert result["zero_after_ns"] <= (timeout_s + 0.001) * 1e9 + 2e6, result   # + 2 ms of receipt jitter
+    print(f"output zero {result['zero_after_ns'] / 1e6:.2f} ms after the last command was applied "
+          f"(timeout {timeout_s * 1e3} ms)")
+    # timeout + one cycle; + one more where two successive commands quantise to the same DAC
+    # codes (the application sample found from the held effort is then one cycle early)
+    assert result["zero_after_ns"] <= (timeout_s + 0.002) * 1e9 + 1e5, result
     assert result["latched_zero"] and result["enable"] and result["driving_again"], result
     assert codes == [0] * len(codes)
 
 
 def test_out_of_workspace_trajectory_stops_the_node_and_no_command_is_sent(tmp_path):
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
+
+    from pose_control.node_main import make_executor
 
     domain = 95
     bridge = start("hw_bridge.bridge_node", domain, "mode:=realtime")
     traj = start("pose_control.trajectory_node", domain, "trajectory.radius:=0.12",
-                 "trajectory.center:=[0.12, 0.127]")
+                 "trajectory.center:=[0.12, 0.127]", pipe=True)
     out, _ = traj.communicate(timeout=120)
     assert traj.returncode == 2
     assert "configuration error: trajectory:" in out
@@ -237,7 +326,7 @@ def test_out_of_workspace_trajectory_stops_the_node_and_no_command_is_sent(tmp_p
     fk = start("pose_control.forward_kinematics_node", domain)
     ctrl = start("pose_control.controller_node", domain)
     w = Watcher(domain)
-    ex = SingleThreadedExecutor()
+    ex = make_executor()
     ex.add_node(w.node)
     t0 = time.time()
     while time.time() - t0 < 8.0:

@@ -59,6 +59,22 @@ def _cpu_seconds(pid: int) -> float | None:
         return None
 
 
+def wait_for_publisher(node, topic: str, stack: "Stack", timeout: float, settle: float = 0.3) -> str:
+    """Wait until ``node`` sees a publisher of ``topic`` (relative to its namespace), then
+    ``settle`` s more for the other side of the match; "" or why not."""
+    t0 = time.monotonic()
+    name = node.resolve_topic_name(topic)
+    while node.count_publishers(name) == 0:
+        dead = stack.dead()
+        if dead:
+            return f"{dead[0]} exited early with code {stack.procs[dead[0]].returncode}"
+        if time.monotonic() - t0 > timeout:
+            return f"no publisher of {name} within {timeout:.0f} s"
+        time.sleep(0.05)
+    time.sleep(settle)
+    return ""
+
+
 class Stack:
     """The four node processes of one run."""
 
@@ -173,10 +189,18 @@ def run_stack(robot: str, controller: str, mode: str, duration: float, out: str,
         finished.set_result(True)
 
     try:
-        for name in START_ORDER:
+        for name in START_ORDER[:-1]:
             stack.start(name)
-        watcher = threading.Thread(target=monitor, daemon=True)
-        watcher.start()
+        # the bridge last, once the recorder is matched with the controller's state stream:
+        # a volatile stream gives a late subscriber nothing of what was sent before, and a
+        # record that starts late would silently be a different run
+        why = wait_for_publisher(recorder, "controller_state", stack, timeout=60.0)
+        if why:
+            outcome.update(status="failed", why=why)
+            finished.set_result(True)
+        else:
+            stack.start(START_ORDER[-1])
+            threading.Thread(target=monitor, daemon=True).start()
         while not finished.done():
             executor.spin_until_future_complete(finished, timeout_sec=0.1)
     finally:
