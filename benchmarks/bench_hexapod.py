@@ -10,7 +10,8 @@ prints one JSON document:
   (KinematicsResult and the pose, warm start passed as ``guess``);
 * ``state_from_joints_us``: everything a controller needs (DK, S, S_dot, J_A, Ms, Cs, gs);
 * ``computed_torque_step_us``: ``state_from_joints`` + ``ComputedTorque.compute``, what the
-  controller node does per sample (goal: <= 200 us median);
+  controller node does per sample (goal: <= 200 us median); ``adaptive_step_us`` the same
+  for the adaptive law (state + 6x20 regressor + estimate update);
 * ``simulation``: the compiled closed loop (computed torque on the thesis trajectory,
   RK4 plant with friction) as a real-time factor, the JIT compile excluded by a short
   warm-up run first.
@@ -31,7 +32,7 @@ import time
 import numpy as np
 
 from robot_models import hexapod as hx
-from robot_models.controllers import ComputedTorque, Reference
+from robot_models.controllers import ComputedTorque, Reference, make_controller
 from robot_models.description import load_description
 from robot_models.simulation import run_closed_loop
 from robot_models.trajectories import make_trajectory
@@ -100,17 +101,20 @@ def main(argv=None) -> int:
         ns.append(time.perf_counter_ns() - a)
     sfj = stats(ns)
 
-    # --- one computed-torque control step: state + law
-    ctrl = ComputedTorque(model, desc.gains_for("computed_torque"), desc.chain.effort_limit)
-    ctrl.compute(model.state_from_joints(*samples[0][:2]), samples[0][2], dt)
-    ns = []
-    for q, qd, ref in samples:
-        a = time.perf_counter_ns()
-        out = ctrl.compute(model.state_from_joints(q, qd), ref, dt)
-        ns.append(time.perf_counter_ns() - a)
-        if not out.ok:
-            raise SystemExit(f"control step failed: {out.reason}")
-    ct = stats(ns)
+    # --- one control step: state + law (computed torque; adaptive with its 20-column regressor)
+    steps = {}
+    for name in ("computed_torque", "adaptive"):
+        ctrl = make_controller(name, model, desc.gains_for(name), desc.chain.effort_limit)
+        ctrl.compute(model.state_from_joints(*samples[0][:2]), samples[0][2], dt)
+        ns = []
+        for q, qd, ref in samples:
+            a = time.perf_counter_ns()
+            out = ctrl.compute(model.state_from_joints(q, qd), ref, dt)
+            ns.append(time.perf_counter_ns() - a)
+            if not out.ok:
+                raise SystemExit(f"{name} control step failed: {out.reason}")
+        steps[name] = stats(ns)
+    ct = steps["computed_torque"]
 
     # --- the compiled closed loop: warm-up (JIT), then the timed run
     sim_ctrl = ComputedTorque(model, desc.gains_for("computed_torque"))
@@ -131,6 +135,7 @@ def main(argv=None) -> int:
            "loadavg": [round(v, 2) for v in os.getloadavg()],
            "direct_kinematics_us": dk, "forward_kinematics_api_us": fk_api,
            "state_from_joints_us": sfj, "computed_torque_step_us": ct,
+           "adaptive_step_us": steps["adaptive"],
            "computed_torque_goal_us": 200, "simulation": sim}
     print(json.dumps(doc, indent=2))
     return 0

@@ -96,8 +96,10 @@ the rest are lumped):
 ``M = sum_b Jv^T m Jv + Jw^T I_b Jw``, ``C = sum_b Jv^T m Jv_dot + Jw^T (I_b Jw_dot +
 S(omega_b) I_b Jw)`` (so M_dot - 2 C is skew along the motion), ``g = -sum_b m Jv^T g0``
 with g0 = (0, 0, -gravity).  Projected with S (pose space, the controllers) and with R
-(joint space, the plant); friction is viscous + Coulomb per rail.  No linear
-parametrization (regressor) is provided, so the adaptive law is not available.
+(joint space, the plant); friction is viscous + Coulomb per rail.  Linear
+parametrization: M, C and g are linear in the eight mass and inertia parameters
+(``Hexapod.theta``, CoM offsets and geometry fixed), friction in its viscous and
+Coulomb coefficients, so the adaptive law runs with the 20-parameter ``regressor_kernel``.
 """
 from __future__ import annotations
 
@@ -112,6 +114,7 @@ from .friction import friction_coeffs, friction_kernel
 from .layout import CHI, CHID, CS, GS, JA as JA_, JAI, MARG, MS, Q, QD, RHO, RHOD, SD, SS, make_offsets, mat, vec
 from .projection import project, solve_small
 from .util import check_keys
+from .util import coulomb_sign
 from .util import finite as _finite
 
 # ----------------------------------------------------------------- status codes
@@ -562,7 +565,9 @@ def _dynamics(rhod, P, N, T, sc, JP, Pd, JPd, rs, p):
     Jwd = np.empty((3, 3))
     e = np.empty(3)
     w = np.empty(3)
-    for i in range(3):
+    # a body group without mass and inertia adds nothing (the regressor's unit-parameter calls)
+    legs_on = ml != 0.0 or p[I_ILT] != 0.0 or p[I_ILA] != 0.0
+    for i in range(3 if legs_on else 0):
         cols[0] = 2 * i
         cols[1] = 2 * i + 1
         cols[2] = 6 + i
@@ -594,6 +599,8 @@ def _dynamics(rhod, P, N, T, sc, JP, Pd, JPd, rs, p):
             _acc_body(M, C, g, cols, Jv, Jvd, Jw, Jwd, ml, Iw, w, ml * grav)
     # ---- platform
     mp = p[I_MP]
+    if mp == 0.0 and p[I_IPT] == 0.0 and p[I_IPA] == 0.0:
+        return M, C, g
     cx = 2.0 / (_SQ3 * LP)
     cz = 2.0 / (_SQ3 * LP * LP)
     Jx = np.zeros((3, 9))
@@ -970,6 +977,65 @@ def terms_kernel(rho, chi, vel, vel_is_joint, aux, out):
     return _fill(q, phi, chi, none, vel, aux, out)
 
 
+#: aux entries the dynamics are linear in (with the CoM offsets, geometry and gravity fixed)
+LIN_PARAMS = np.array([I_MP, I_IPT, I_IPA, I_ML, I_ILT, I_ILA, I_MC, I_IU], dtype=np.int64)
+N_THETA = 8 + 12
+
+
+@njit(cache=True)
+def regressor_kernel(buf, off, chid_r, chidd_r, aux, coulomb_eps):
+    """Y (6, 20) with Ms chidd_r + Cs chid_r + gs + fs = Y theta (:meth:`Hexapod.theta`).
+
+    M, C and g are sums over the bodies of terms linear in each body's mass and
+    inertia, so column k is S^T (M_k a + C_k v + g_k) with a = S chidd_r + S_dot chid_r,
+    v = S chid_r and M_k, C_k, g_k the non-minimal model with parameter k set to 1 and
+    the other seven to 0 (C at the measured rho_dot, as in the Slotine-Li law).  The
+    friction columns are S^T (q_dot_i e_i) and S^T (sign(q_dot_i) e_i) (symmetric
+    friction: theta holds fv_pos, fc_pos)."""
+    Y = np.zeros((6, N_THETA))
+    S = mat(buf, off, SS, 9, 6)
+    Sd = mat(buf, off, SD, 9, 6)
+    rho = vec(buf, off, RHO, 9)
+    rhod = vec(buf, off, RHOD, 9).copy()
+    q = rho[:6].copy()
+    phi = rho[6:].copy()
+    P = np.empty((3, 3))
+    N = np.empty((3, 3))
+    T = np.empty((3, 3))
+    sc = np.empty((3, 4))
+    JP = np.empty((3, 3, 3))
+    if _legs(q, phi, aux, P, N, T, sc, JP) != OK:
+        return Y
+    Pd = np.empty((3, 3))
+    JPd = np.empty((3, 3, 3))
+    rs = np.empty((3, 4))
+    _leg_rates(rhod, N, T, sc, JP, Pd, JPd, rs)
+    a = np.zeros(9)
+    v = np.zeros(9)
+    for r in range(9):
+        for c in range(6):
+            a[r] += S[r, c] * chidd_r[c] + Sd[r, c] * chid_r[c]
+            v[r] += S[r, c] * chid_r[c]
+    pk = aux.copy()
+    for k in range(LIN_PARAMS.shape[0]):
+        for j in range(LIN_PARAMS.shape[0]):
+            pk[LIN_PARAMS[j]] = 1.0 if j == k else 0.0
+        M, C, g = _dynamics(rhod, P, N, T, sc, JP, Pd, JPd, rs, pk)
+        for r in range(9):
+            w = g[r]
+            for c in range(9):
+                w += M[r, c] * a[c] + C[r, c] * v[c]
+            for i in range(6):
+                Y[i, k] += S[r, i] * w
+    n_lin = LIN_PARAMS.shape[0]
+    for j in range(6):
+        sgn = coulomb_sign(rhod[j], coulomb_eps)
+        for i in range(6):
+            Y[i, n_lin + j] = S[j, i] * rhod[j]
+            Y[i, n_lin + 6 + j] = S[j, i] * sgn
+    return Y
+
+
 @njit(cache=True)
 def accel_kernel(q, qd, tau, sim_aux):
     """Forward dynamics of the joint-space model with friction: (code, q_ddot).
@@ -1181,7 +1247,10 @@ class Hexapod(RobotModel):
     terms_kernel = staticmethod(terms_kernel)
     pose_kernel = staticmethod(pose_kernel)
     accel_kernel = staticmethod(accel_kernel)
-    regressor_kernel = None
+    regressor_kernel = staticmethod(regressor_kernel)
+    theta_names = ("platform_mass", "platform_I_transverse", "platform_I_axial", "leg_mass",
+                   "leg_I_transverse", "leg_I_axial", "rail_mass", "ucross_I_axis",
+                   *(f"fv{j}" for j in range(6)), *(f"fc{j}" for j in range(6)))
 
     def __init__(self, params: HexapodParams | None = None, home_q=(0.1765,) * 6,
                  singularity_margin: float = 0.05, joint_limits=None,
@@ -1254,6 +1323,26 @@ class Hexapod(RobotModel):
     def sim_params(self, smooth: float) -> np.ndarray:
         """sim_aux = [aux, friction (6x4), smooth]."""
         return np.concatenate([self.kernel_params(), self._fric.ravel(), [float(smooth)]])
+
+    def theta(self) -> np.ndarray:
+        """Nominal parameters of :func:`regressor_kernel`, in ``theta_names`` order."""
+        p = self.params
+        return np.concatenate([[p.platform_mass, p.platform_I_transverse, p.platform_I_axial, p.leg_mass,
+                                p.leg_I_transverse, p.leg_I_axial, p.rail_mass, p.ucross_I_axis],
+                               np.asarray(p.fv_pos, dtype=float), np.asarray(p.fc_pos, dtype=float)])
+
+    def pose_terms_with(self, state, theta):
+        """(Ms, Cs, gs) with the eight inertial parameters of ``theta`` (friction ignored)."""
+        theta = as_vector(theta, N_THETA, "theta")
+        aux = self._aux.copy()
+        aux[LIN_PARAMS] = theta[:LIN_PARAMS.shape[0]]
+        buf = np.zeros_like(state.buf)
+        code = terms_kernel(state.rho, state.chi, state.chi_dot, False, aux, buf)
+        if code != OK:
+            raise ModelInputError(f"hexapod: {_REASONS[code]}")
+        lt = self.layout
+        return (buf[lt[MS]:lt[MS + 1]].reshape(6, 6).copy(), buf[lt[CS]:lt[CS + 1]].reshape(6, 6).copy(),
+                buf[lt[GS]:lt[GS + 1]].copy())
 
     def reset_warm_start(self) -> None:
         """Forget the previous direct-kinematics solution (next solve starts at home)."""

@@ -696,10 +696,46 @@ def test_nan_input_raises_naming_the_argument(model):
     assert code == hx.BAD_INPUT and np.all(np.isfinite(qdd))
 
 
-def test_adaptive_controller_refuses_without_a_regressor(model):
-    assert model.regressor_kernel is None
-    with pytest.raises(ConfigError, match="linear parametrization"):
-        make_controller("adaptive", model, {"lambda": 10, "kd": 10, "gamma": 1})
+def test_regressor_reproduces_the_model_for_any_parameters(model):
+    """Y theta = Ms a_r + Cs v_r + gs + fs at the nominal theta, and, with random positive
+    inertial parameters, equals the model evaluated with them (columns in theta order)."""
+    rng = np.random.default_rng(11)
+    th = model.theta()
+    assert th.shape == (20,) == (len(model.theta_names),)
+    p = model.params
+    assert p.fv_pos == p.fv_neg and p.fc_pos == p.fc_neg     # symmetric, as theta assumes
+    for _ in range(6):
+        chi = np.array([0.0, 0.0, 0.4253, 0.0, 0.0, 0.0]) + rng.uniform(-1, 1, 6) * [0.02, 0.02, 0.02, 0.05, 0.05, 0.05]
+        st = model.state_from_pose(chi, rng.normal(scale=0.05, size=6))
+        st = model.state_from_joints(st.q, st.qd)
+        vr, ar = rng.normal(scale=0.2, size=(2, 6))
+        Y = model.regressor(st, vr, ar)
+        assert Y.shape == (6, 20) and np.all(np.isfinite(Y))
+        fs = model.pose_friction(st)
+        expect = st.Ms @ ar + st.Cs @ vr + st.gs + fs
+        np.testing.assert_allclose(Y @ th, expect, rtol=1e-10, atol=1e-10 * np.abs(expect).max())
+        other = th.copy()
+        other[:8] *= rng.uniform(0.3, 3.0, 8)
+        Ms, Cs, gs = model.pose_terms_with(st, other)
+        want = Ms @ ar + Cs @ vr + gs + fs
+        np.testing.assert_allclose(Y @ other, want, rtol=1e-10, atol=1e-10 * np.abs(want).max())
+
+
+def test_adaptive_law_tracks_and_its_estimate_stays_bounded(desc):
+    m = desc.model
+    runs = {}
+    for name in ("pd", "adaptive"):
+        traj = make_trajectory(desc.trajectory, 6)
+        ctrl = make_controller(name, m, desc.gains_for(name))
+        runs[name] = (ctrl, run_closed_loop(m, ctrl, traj, duration=6.0, dt=1e-3))
+    ctrl, rec = runs["adaptive"]
+    assert rec.ok, rec.reason
+    err = lambda r: float(np.sqrt(np.mean(np.sum((r.chi_d[:, :3] - r.chi[:, :3]) ** 2, axis=1))))
+    # the adaptive law compensates the rail friction, which PD leaves to its gains
+    assert err(rec) < 0.8 * err(runs["pd"][1])        # 0.080 vs 0.115 mm over the first 6 s
+    th = ctrl.theta_hat
+    assert np.all(np.isfinite(th)) and np.all(th >= 0) and np.all(th <= 3 * m.theta() + 1e-9)
+    assert not np.allclose(th, m.theta())          # it did adapt
 
 
 def test_description_and_config_errors(desc):
@@ -710,7 +746,7 @@ def test_description_and_config_errors(desc):
     a = desc.chain.actuators[0]
     assert a.transmission * 0.530 == pytest.approx(333.01, rel=1e-4)   # 0.530 N*m <-> 333.01 N
     assert set(desc.gains) == {"pd", "pid", "pd_precompensation", "pd_plus", "pd_compensation",
-                               "computed_torque"}
+                               "computed_torque", "adaptive"}
     with pytest.raises(ConfigError, match="geometry"):
         load_description("hexapod", {"geometry": {"LB": 1.0}})
     with pytest.raises(ConfigError, match="leg_mass"):

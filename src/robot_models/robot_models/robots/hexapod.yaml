@@ -104,4 +104,11 @@ controllers:
   pd_plus:            {kp: [105000, 105000, 680000, 12000, 22000, 22000], kv: [4200, 4200, 27000, 490, 875, 875]}
   pd_compensation:    {kp: [105000, 105000, 680000, 12000, 22000, 22000], kv: [4200, 4200, 27000, 490, 875, 875]}
   computed_torque:    {kp: 2500.0, kv: 100.0}    # 1/s^2, 1/s: omega_n = 50 rad/s, zeta = 1 (eq. 5.81)
-  # adaptive: not available, the Hexapod model has no linear parametrization (regressor)
+  # Slotine-Li (thesis 4.6.5 on the 20 Hexapod parameters, Hexapod.theta): Kd s = Kv e_dot + Kp e
+  # with the PD gains above (Kd = Kv, lambda = Kp / Kv = 25 1/s); gamma = theta_nominal^2 [1/s]
+  # per parameter (ASSUMPTION: chosen in simulation, estimates move by ~1-4 % over 30 s)
+  adaptive:
+    lambda: [25, 25, 25, 25, 25, 25]
+    kd: [4200, 4200, 27000, 490, 875, 875]
+    gamma: [13.47, 0.003025, 0.01166, 0.1989, 6.241e-05, 2.56e-10, 149.7, 1.0e-10,
+            625, 625, 625, 625, 625, 625, 64, 64, 64, 64, 64, 64]
