@@ -8,6 +8,7 @@
 * lockstep run (default 5 s): samples per second.
 
     python benchmarks/bench_stack.py [--robot fivebar] [--realtime 60] [--lockstep 5]
+                                     [--bridge-param realtime_priority:=50]
 """
 from __future__ import annotations
 
@@ -42,6 +43,8 @@ def main(argv=None) -> int:
     ap.add_argument("--controller", default="computed_torque")
     ap.add_argument("--realtime", type=float, default=60.0, help="seconds (0: skip)")
     ap.add_argument("--lockstep", type=float, default=5.0, help="seconds (0: skip)")
+    ap.add_argument("--bridge-param", action="append", default=[], metavar="NAME:=VALUE",
+                    help="extra bridge parameter for the realtime run, e.g. realtime_priority:=50")
     args = ap.parse_args(argv)
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     os.environ.setdefault("ROS_DOMAIN_ID", "77")
@@ -50,7 +53,7 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         if args.realtime > 0:
             doc = run_stack(args.robot, args.controller, "realtime", args.realtime, os.path.join(tmp, "rt"),
-                            plots=False)
+                            extra={"bridge": args.bridge_param}, plots=False)
             m = doc["controllers"][args.controller]
             bridge = doc["ros"]["diagnostics"].get("hw_bridge", {})
             rt = {k: _num(bridge.get(k)) for k in KEYS}
