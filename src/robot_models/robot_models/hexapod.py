@@ -166,6 +166,13 @@ OFF = make_offsets(6, 9, len(MARGIN_NAMES))
 
 # ======================================================================= kernels
 @njit(cache=True)
+def _leg_buffers():
+    """Work arrays P, N, T (3, 3), sc (3, 4), JP (3, 3, 3) for :func:`_legs`."""
+    return (np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 4)),
+            np.empty((3, 3, 3)))
+
+
+@njit(cache=True)
 def _legs(q, phi, p, P, N, T, sc, JP):
     """Leg-triangle geometry (eqs. 5.6-5.12) and the point Jacobians of P_i.
 
@@ -212,11 +219,7 @@ def _nr(q, phi, p, maxit, tol):
 
     Returns (code, iterations, residual) with the residual max |gamma_c| / (2 L_P), a
     side-length error in m.  Steps are limited to 0.3 rad."""
-    P = np.empty((3, 3))
-    N = np.empty((3, 3))
-    T = np.empty((3, 3))
-    sc = np.empty((3, 4))
-    JP = np.empty((3, 3, 3))
+    P, N, T, sc, JP = _leg_buffers()
     LP = p[I_LP]
     g = np.empty(3)
     A = np.zeros((3, 3))
@@ -270,11 +273,7 @@ def _branch_ok(q, phi, p):
     for i in range(3):
         if not (0.0 < phi[i] < math.pi):
             return False
-    P = np.empty((3, 3))
-    N = np.empty((3, 3))
-    T = np.empty((3, 3))
-    sc = np.empty((3, 4))
-    JP = np.empty((3, 3, 3))
+    P, N, T, sc, JP = _leg_buffers()
     if _legs(q, phi, p, P, N, T, sc, JP) != OK:
         return False
     ax, ay = P[2, 0] - P[1, 0], P[2, 1] - P[1, 1]     # r23
@@ -808,11 +807,7 @@ def _fill(q, phi, chi_in, qd_in, chid_in, p, out):
         out[i] = 0.0
     LP = p[I_LP]
     H = p[I_H]
-    P = np.empty((3, 3))
-    N = np.empty((3, 3))
-    T = np.empty((3, 3))
-    sc = np.empty((3, 4))
-    JP = np.empty((3, 3, 3))
+    P, N, T, sc, JP = _leg_buffers()
     code = _legs(q, phi, p, P, N, T, sc, JP)
     if code != OK:
         return code
@@ -999,11 +994,7 @@ def regressor_kernel(buf, off, chid_r, chidd_r, aux, coulomb_eps):
     rhod = vec(buf, off, RHOD, 9).copy()
     q = rho[:6].copy()
     phi = rho[6:].copy()
-    P = np.empty((3, 3))
-    N = np.empty((3, 3))
-    T = np.empty((3, 3))
-    sc = np.empty((3, 4))
-    JP = np.empty((3, 3, 3))
+    P, N, T, sc, JP = _leg_buffers()
     if _legs(q, phi, aux, P, N, T, sc, JP) != OK:
         return Y
     Pd = np.empty((3, 3))
@@ -1055,11 +1046,7 @@ def accel_kernel(q, qd, tau, sim_aux):
         return code, qdd
     for i in range(3):
         guess[i] = phi[i]
-    P = np.empty((3, 3))
-    N = np.empty((3, 3))
-    T = np.empty((3, 3))
-    sc = np.empty((3, 4))
-    JP = np.empty((3, 3, 3))
+    P, N, T, sc, JP = _leg_buffers()
     _legs(q, phi, p, P, N, T, sc, JP)
     D = np.empty((3, 9))
     _constraint_jacobian(P, JP, D)
@@ -1480,11 +1467,7 @@ class Hexapod(RobotModel):
         return _platform(P, self.params.L_P, self.params.H_PQ)[0]
 
     def _legs(self, rho):
-        P = np.empty((3, 3))
-        N = np.empty((3, 3))
-        T = np.empty((3, 3))
-        sc = np.empty((3, 4))
-        JP = np.empty((3, 3, 3))
+        P, N, T, sc, JP = _leg_buffers()
         code = _legs(rho[:6], rho[6:], self._static, P, N, T, sc, JP)
         if code != OK:
             raise ModelInputError(f"rho = {rho.tolist()}: {_REASONS[code]}")
