@@ -210,7 +210,7 @@ def bench_floor(seconds: float) -> dict:
     from sensor_msgs.msg import JointState
 
     from pose_control.node_main import stream_qos
-    from hw_bridge.cdr import JointStateWriter
+    from pose_control.cdr import JointStateWriter
 
     reduce_timer_slack()
     n = int(seconds * 1000)
@@ -272,7 +272,7 @@ def bench_work(n: int, cycles: int, link: str, publisher=None) -> dict:
                        feedback_timeout=0.05 if link == "virtual" else None, command_timeout=1.0)
     on_sample = None
     if publisher is not None:
-        from hw_bridge.cdr import JointStateWriter
+        from pose_control.cdr import JointStateWriter
         writer = JointStateWriter(names)
 
         def on_sample(s):

@@ -1,0 +1,32 @@
+"""Every benchmark script still runs and prints its JSON (tiny settings; no timing is
+asserted: the figures are for people, docs/PERFORMANCE.md)."""
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+CASES = {
+    "models": (["bench_models.py", "--samples", "200", "--sim-seconds", "0.5"], "fivebar"),
+    "hexapod": (["bench_hexapod.py", "--samples", "200", "--sim-duration", "0.2"], "hexapod"),
+    "bridge": (["bench_bridge.py", "--only", "codecs,work,lockstep,bus_load", "--cycles", "100"], None),
+    "stack": (["bench_stack.py", "--realtime", "0", "--lockstep", "0.3"], "fivebar"),
+    "serial2r_grasp": (["serial2r_grasp.py", "--out", "grasp", "--forces", "0"], None),
+}
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_benchmark_runs_and_prints_json(case, tmp_path):
+    args, robot = CASES[case]
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(70 + sorted(CASES).index(case)))
+    proc = subprocess.run([sys.executable, str(ROOT / "benchmarks" / args[0]), *args[1:]], cwd=tmp_path, env=env,
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    doc = json.loads(proc.stdout[proc.stdout.index("{"):])
+    assert doc
+    if robot is not None:
+        assert doc.get("robot") == robot
