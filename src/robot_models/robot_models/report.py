@@ -99,7 +99,7 @@ def write_summary(out_dir: str, robot: str, per_controller: dict, title: str, no
     head = "| controller | RMS ‖χ̃‖ [mm] | max ‖χ̃‖ [mm] | max abs effort | hardware effects |"
     sep = "|---|---|---|---|---|"
     if have_thesis:
-        head = head[:-1] + " thesis Table 4.3 RMS [mm] | sim / thesis |"
+        head += " thesis Table 4.3 RMS [mm] | sim / thesis |"
         sep += "---|---|"
     lines += [head, sep]
     for name, m in per_controller.items():

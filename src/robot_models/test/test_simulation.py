@@ -123,6 +123,8 @@ def test_cli_writes_metrics_summary_and_plots(tmp_path):
         assert len(m["max_abs_torque_nm"]) == 2 and m["hardware_effects"] is True
     summary = (out / "summary.md").read_text()
     assert "thesis Table 4.3" in summary and "0.59486" in summary
+    table = [ln for ln in summary.splitlines() if ln.startswith("|")][:9]   # header, rule, 7 rows
+    assert len(table) == 9 and len({ln.count("|") for ln in table}) == 1, table   # well-formed Markdown
     for f in ("path.png", "error_norm.png", "efforts_pd.png", "efforts_adaptive.png"):
         assert (out / f).stat().st_size > 1000
 
