@@ -5,10 +5,14 @@
   deadlines, sensor -> command latency (the bridge's command age: application time
   minus the sample's stamp) p50/p99/max, CPU % per process, tracking RMS against the
   in-process simulation with one sample of delay;
-* lockstep run (default 5 s): samples per second.
+* lockstep run (default 5 s): samples per second;
+* the machine's share: ``vm_steal_percent``, the CPU time the hypervisor took from this
+  VM during the realtime run (/proc/stat "steal"), and with ``--floor S`` a bare 1 kHz
+  loop (the bridge's sleep to absolute deadlines, SCHED_FIFO 50 when permitted, no work)
+  for S seconds before the stack: what this machine misses with nothing to do.
 
     python benchmarks/bench_stack.py [--robot fivebar] [--realtime 60] [--lockstep 5]
-                                     [--bridge-param realtime_priority:=50]
+                                     [--bridge-param realtime_priority:=0] [--floor 10]
 """
 from __future__ import annotations
 
@@ -37,6 +41,49 @@ def _num(v):
         return v
 
 
+def cpu_jiffies() -> tuple[int, int]:
+    """(steal, total) jiffies of all CPUs since boot, from /proc/stat."""
+    with open("/proc/stat", encoding="ascii") as fh:
+        fields = [int(x) for x in fh.readline().split()[1:]]
+    return fields[7], sum(fields[:8])
+
+
+def steal_percent(before, after) -> float:
+    return round(100.0 * (after[0] - before[0]) / max(after[1] - before[1], 1), 2)
+
+
+def bare_loop(seconds: float, priority: int = 50) -> dict:
+    """A 1 kHz loop that does nothing, timed as the bridge's: how late each tick wakes."""
+    import time
+    import numpy as np
+    from hw_bridge.rt import reduce_timer_slack, set_realtime_priority
+    import threading
+
+    out = {}
+
+    def body():
+        reduce_timer_slack()
+        out["scheduling"] = set_realtime_priority(priority)
+        n = int(seconds * 1000)
+        late = np.empty(n)
+        t0 = time.monotonic_ns() + 1_000_000
+        s0 = cpu_jiffies()
+        for k in range(n):
+            deadline = t0 + k * 1_000_000
+            while (rem := deadline - time.monotonic_ns()) > 0:
+                time.sleep(rem / 1e9)
+            late[k] = (time.monotonic_ns() - deadline) / 1e3
+        out.update({"ticks": n, "late_p50_us": round(float(np.median(late)), 1),
+                    "late_p99_us": round(float(np.percentile(late, 99)), 1), "late_max_us": round(float(late.max()), 1),
+                    "missed_deadlines_percent": round(100.0 * float((late > 500).mean()), 3),
+                    "vm_steal_percent": steal_percent(s0, cpu_jiffies())})
+
+    th = threading.Thread(target=body)
+    th.start()
+    th.join()
+    return out
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--robot", default="fivebar")
@@ -44,16 +91,21 @@ def main(argv=None) -> int:
     ap.add_argument("--realtime", type=float, default=60.0, help="seconds (0: skip)")
     ap.add_argument("--lockstep", type=float, default=5.0, help="seconds (0: skip)")
     ap.add_argument("--bridge-param", action="append", default=[], metavar="NAME:=VALUE",
-                    help="extra bridge parameter for the realtime run, e.g. realtime_priority:=50")
+                    help="extra bridge parameter for the realtime run, e.g. realtime_priority:=0")
+    ap.add_argument("--floor", type=float, default=0.0, help="seconds of a bare 1 kHz loop first (0: skip)")
     args = ap.parse_args(argv)
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     os.environ.setdefault("ROS_DOMAIN_ID", "77")
     out = {"robot": args.robot, "controller": args.controller, "cpus": os.cpu_count()}
     desc = load_description(args.robot)
+    if args.floor > 0:
+        out["bare_loop"] = bare_loop(args.floor)
     with tempfile.TemporaryDirectory() as tmp:
         if args.realtime > 0:
+            j0 = cpu_jiffies()
             doc = run_stack(args.robot, args.controller, "realtime", args.realtime, os.path.join(tmp, "rt"),
                             extra={"bridge": args.bridge_param}, plots=False)
+            vm_steal = steal_percent(j0, cpu_jiffies())
             m = doc["controllers"][args.controller]
             bridge = doc["ros"]["diagnostics"].get("hw_bridge", {})
             rt = {k: _num(bridge.get(k)) for k in KEYS}
@@ -63,7 +115,8 @@ def main(argv=None) -> int:
             ref = metrics(run_closed_loop(desc.model, ctrl, traj, **kw))
             rt.update({"cpu_percent": doc["ros"]["cpu_percent"], "rms_error_mm": m["rms_error_mm"],
                        "rms_error_mm_inprocess_delay1": ref["rms_error_mm"],
-                       "missing_samples": m["missing_samples"], "error": doc.get("error")})
+                       "missing_samples": m["missing_samples"], "vm_steal_percent": vm_steal,
+                       "executor_scheduling": bridge.get("executor_scheduling"), "error": doc.get("error")})
             out["realtime"] = rt
         if args.lockstep > 0:
             doc = run_stack(args.robot, args.controller, "lockstep", args.lockstep, os.path.join(tmp, "ls"),

@@ -14,7 +14,7 @@ CASES = {
     "models": (["bench_models.py", "--samples", "200", "--sim-seconds", "0.5"], "fivebar"),
     "hexapod": (["bench_hexapod.py", "--samples", "200", "--sim-duration", "0.2"], "hexapod"),
     "bridge": (["bench_bridge.py", "--only", "codecs,work,lockstep,bus_load", "--cycles", "100"], None),
-    "stack": (["bench_stack.py", "--realtime", "0", "--lockstep", "0.3"], "fivebar"),
+    "stack": (["bench_stack.py", "--realtime", "0", "--lockstep", "0.3", "--floor", "0.2"], "fivebar"),
     "serial2r_grasp": (["serial2r_grasp.py", "--out", "grasp", "--forces", "0"], None),
 }
 
@@ -30,3 +30,5 @@ def test_benchmark_runs_and_prints_json(case, tmp_path):
     assert doc
     if robot is not None:
         assert doc.get("robot") == robot
+    if case == "stack":
+        assert doc["bare_loop"]["ticks"] == 200 and 0.0 <= doc["bare_loop"]["vm_steal_percent"] <= 100.0

@@ -39,6 +39,21 @@ def child_env():
     return env
 
 
+def thread_scheduling(pid):
+    """(name, policy, rt priority) of every thread of ``pid`` (/proc/PID/task/*/stat)."""
+    out = []
+    for tid in os.listdir(f"/proc/{pid}/task"):
+        try:
+            with open(f"/proc/{pid}/task/{tid}/stat", encoding="ascii", errors="replace") as fh:
+                text = fh.read()
+        except OSError:
+            continue                                     # the thread ended meanwhile
+        name = text[text.index("(") + 1:text.rindex(")")]
+        fields = text[text.rindex(")") + 2:].split()     # fields[0] is field 3 (state)
+        out.append((name, int(fields[38]), int(fields[37])))
+    return out
+
+
 def stop(proc, sig=signal.SIGINT, timeout=30.0):
     if proc.poll() is None:
         proc.send_signal(sig)
@@ -103,6 +118,7 @@ def test_bridge_process_publishes_at_1khz_and_exits_0_on_sigint():
         # else running), so the received rate is printed and bounded loosely, and what is
         # asserted is the invariant behind it: the stamps follow the 1 kHz schedule, and
         # every sample missing from the stream is one the bridge counted as skipped.
+        threads = thread_scheduling(proc.pid)
         n0, t1 = len(stamps), time.monotonic()
         d0 = dict(diag[-1]) if diag else {}
         time.sleep(5.0)
@@ -135,6 +151,21 @@ def test_bridge_process_publishes_at_1khz_and_exits_0_on_sigint():
     # every missing sample was counted (skipped), up to 0.2 % lost in transport
     assert slots - distinct <= skipped + 10, (slots - distinct, skipped, bridge_says)
     assert rate >= 800.0, f"{rate:.1f} Hz; bridge: {bridge_says}; output:\n{''.join(out_lines[-20:])}"
+    # realtime sim defaults: the loop thread SCHED_FIFO 50, every other thread of the
+    # process (executor, DDS) FIFO 45 below it; without the privilege all normal, and said
+    print(f"threads: {sorted(threads)}; diagnostics: scheduling {d1.get('scheduling')!r}, "
+          f"executor_scheduling {d1.get('executor_scheduling')!r}")
+    loop = [t for t in threads if t[0] == "hw_bridge_loop"]
+    others = [t for t in threads if t[0] != "hw_bridge_loop"]
+    assert len(loop) == 1 and len(others) >= 3, threads
+    if "not permitted" in d1.get("scheduling", ""):
+        assert "not permitted" in d1.get("executor_scheduling", ""), d1
+        assert all(policy == 0 for _, policy, _ in threads), threads
+    else:
+        assert d1.get("scheduling") == "SCHED_FIFO 50", d1
+        assert d1.get("executor_scheduling", "").startswith("SCHED_FIFO 45 ("), d1
+        assert loop[0][1:] == (1, 50), loop                       # SCHED_FIFO = 1
+        assert all(t[1:] == (1, 45) for t in others), others
 
 
 @pytest.mark.ros

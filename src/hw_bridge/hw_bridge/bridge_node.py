@@ -50,6 +50,7 @@ from robot_models.signal_chain import SignalChain
 from pose_control.cdr import JointStateWriter, locate_float64_multiarray
 from .bridge import FAULT, ESTOP, TIMEOUT, BridgeConfig, BridgeConfigError, BridgeCore
 from .device import DEFAULT_PEAK_TIME, DEFAULT_WATCHDOG, device_from_description
+from .rt import raise_other_threads
 from .simlink import SimLink
 from .transport import Transport, TransportError, open_bus, parse_options
 
@@ -142,9 +143,14 @@ class BridgeNode(Node):
         prio = self._declare("realtime_priority", _T.INTEGER, "SCHED_FIFO priority of the 1 kHz loop thread "
                              "(and of the emulator's with sim.inline:=false), as ros2_control does; needs "
                              "CAP_SYS_NICE or an rtprio limit, else a warning and normal scheduling. 0: normal "
-                             "scheduling. Default: 50 for hardware, 0 for sim (with the emulator on its own FIFO "
-                             "thread a 2-core PC starved the other nodes of the stack; with the emulator inline, "
-                             "50 kept the deadlines without that: docs/PROTOCOL.md, Performance)", lo=0, hi=99)
+                             "scheduling. Default: 50; for sim 0 in lockstep (no deadlines) and with "
+                             "sim.inline:=false (two FIFO threads starved the other nodes of a 2-core PC: "
+                             "docs/PERFORMANCE.md)", lo=0, hi=99)
+        exec_prio = self._declare("executor_priority", _T.INTEGER, "SCHED_FIFO priority of the bridge process's "
+                                  "other threads (the executor that takes effort_command, the DDS threads), set "
+                                  "below realtime_priority so that a command callback holding the Python GIL is "
+                                  "not preempted by other processes while the loop waits for the GIL. 0: normal. "
+                                  "Default: realtime_priority - 5 (0 when that is 0)", lo=0, hi=99)
         vf = self._declare("velocity_filter_hz", _T.DOUBLE, "Cut-off of the velocity low-pass [Hz], 0 = plain "
                            "difference (default: the robot description's)", lo=0.0, hi=1e5)
         self._declare("joint_limits.lower", _T.DOUBLE_ARRAY, "Lower joint limits [rad|m] (default: description)")
@@ -231,7 +237,12 @@ class BridgeNode(Node):
         if auto_enable is None:
             auto_enable = backend == "sim"
         if prio is None:
-            prio = 0 if backend == "sim" else 50
+            prio = 0 if backend == "sim" and (self.lockstep or not sim_inline) else 50
+        if exec_prio is None:
+            exec_prio = max(prio - 5, 0) if prio > 0 else 0
+        if prio > 0 and exec_prio >= prio:
+            raise NodeConfigError(f"executor_priority: must be below realtime_priority ({prio}) so that the "
+                                  f"loop thread preempts the executor, got {exec_prio}")
         if loss_limit is None:
             loss_limit = 100 if backend == "sim" else 10
         self.reliable = (self.lockstep if qos_reliable is None else bool(qos_reliable))
@@ -306,6 +317,19 @@ class BridgeNode(Node):
         self.core = BridgeCore(cfg, bus, on_sample=self._publish_sample, stamp0_ns=stamp0,
                                on_event=lambda level, text: self._events.append((level, text)))
         self.core.start()
+        self.executor_priority = exec_prio
+        self.executor_scheduling = "normal (not applied: the node is not its process's main)"
+
+    def apply_executor_priority(self) -> str:
+        """``executor_priority`` for every other thread of this process (``main`` calls it:
+        the whole process is the bridge's there, not a test's).  After the loop thread
+        (which sets its own priority) and the DDS threads exist; the executor's threads,
+        created later by the calling thread, inherit the policy."""
+        self.executor_scheduling = raise_other_threads(self.executor_priority)
+        if self.executor_scheduling.startswith("normal (") or "failed" in self.executor_scheduling:
+            self.get_logger().warning(f"executor_priority: {self.executor_scheduling}; expect more missed "
+                                      "deadlines on a busy machine")
+        return self.executor_scheduling
 
     def open_sim_bus(self) -> Transport:
         """``backend:=sim``: another node on the bus between the bridge and the emulator
@@ -430,7 +454,8 @@ class BridgeNode(Node):
         st.level = (DiagnosticStatus.ERROR if state == FAULT else
                     DiagnosticStatus.WARN if state in (ESTOP, TIMEOUT) else DiagnosticStatus.OK)
         st.message = f"{snap['state']}: {snap['reason']}"
-        st.values = [KeyValue(key=k, value=v) for k, v in diagnostic_values(snap)]
+        values = diagnostic_values(snap) + [("executor_scheduling", getattr(self, "executor_scheduling", "not set"))]
+        st.values = [KeyValue(key=k, value=v) for k, v in values]
         arr = DiagnosticArray()
         arr.header.stamp = self.get_clock().now().to_msg()
         arr.status = [st]
@@ -482,7 +507,11 @@ def diagnostic_values(snap: dict) -> list[tuple[str, str]]:
 
 
 def main(args=None, default_robot: str = "fivebar") -> int:
-    return run(lambda: BridgeNode(default_robot=default_robot), args)
+    def make():
+        node = BridgeNode(default_robot=default_robot)
+        node.apply_executor_priority()
+        return node
+    return run(make, args)
 
 
 if __name__ == "__main__":

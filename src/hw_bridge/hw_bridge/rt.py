@@ -13,6 +13,14 @@ warning), as ros2_control's controller manager does.
   CAP_SYS_NICE or an rtprio limit (``/etc/security/limits.conf``:
   ``@realtime - rtprio 99``).  Measured on a loaded 2-core machine (load 3, other
   processes CPU-bound): ticks skipped for lateness fell from 6 % to 0.4 %.
+* :func:`raise_other_threads` - SCHED_FIFO for every thread of the process that
+  still has normal scheduling (the rclpy executor, the DDS threads).  Why: the
+  loop thread needs the GIL after each wake-up; when a normal-priority thread of
+  the same process holds it (a command callback) and another process preempts
+  that thread, the FIFO loop waits as long as that thread is kept off the CPU -
+  a priority inversion.  Measured (docs/PERFORMANCE.md): loop thread FIFO 50
+  alone missed 1.1-3.7 % of deadlines in 20-30 s stack runs, with the rest of the
+  bridge process at FIFO 45 0.2-1.8 %.
 """
 from __future__ import annotations
 
@@ -52,3 +60,31 @@ def set_realtime_priority(priority: int) -> str:
     except (OSError, AttributeError, ValueError) as exc:
         return f"normal (SCHED_FIFO {priority} not permitted: {exc})"
     return f"SCHED_FIFO {priority}"
+
+
+def raise_other_threads(priority: int) -> str:
+    """SCHED_FIFO at ``priority`` for every thread of this process that has normal
+    scheduling now (threads already FIFO, such as the loop thread, keep theirs).
+
+    Threads the raised ones create later inherit the policy (the pthread default).
+    Returns what was done, e.g. ``"SCHED_FIFO 45 (7 threads)"``, ``"normal"`` for
+    ``priority`` 0, or ``"normal (...not permitted...)"``."""
+    if priority <= 0:
+        return "normal"
+    try:
+        tids = sorted(int(t) for t in os.listdir("/proc/self/task"))
+    except OSError as exc:
+        return f"normal (cannot list this process's threads: {exc})"
+    raised = 0
+    for tid in tids:
+        try:
+            if os.sched_getscheduler(tid) != os.SCHED_OTHER:
+                continue
+            os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(int(priority)))
+            raised += 1
+        except ProcessLookupError:
+            continue                        # the thread ended meanwhile
+        except (OSError, AttributeError, ValueError) as exc:
+            return (f"normal (SCHED_FIFO {priority} not permitted: {exc})" if raised == 0 else
+                    f"SCHED_FIFO {priority} for {raised} threads, then failed: {exc}")
+    return f"SCHED_FIFO {priority} ({raised} threads)"

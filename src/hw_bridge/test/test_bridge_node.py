@@ -261,6 +261,8 @@ def test_hardware_backend_against_an_emulated_daq_on_a_virtual_bus(fivebar, chan
     ({"can__bitrate": 5}, "can.bitrate"),
     ({"can__data_bitrate": 600_000}, "can.data_bitrate"),
     ({"backend": "hardware", "can__interface": "no_such_interface"}, "can.interface"),
+    ({"realtime_priority": 50, "executor_priority": 50}, "executor_priority"),
+    ({"executor_priority": 100}, "executor_priority"),
 ])
 def test_bad_parameters_stop_the_node_naming_the_parameter(params, name):
     with pytest.raises(NodeConfigError, match=name.replace(".", r"\.")):
