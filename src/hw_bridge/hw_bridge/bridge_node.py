@@ -61,8 +61,10 @@ _T = Parameter.Type
 class BridgeNode(Node):
     """hw_bridge: CAN bridge between the control stack and the DAQ (see module docstring)."""
 
-    def __init__(self, node_name: str = "hw_bridge", default_robot: str = "fivebar", **kwargs):
+    def __init__(self, node_name: str = "hw_bridge", default_robot: str = "fivebar", own_process: bool = False,
+                 **kwargs):
         self._default_robot = default_robot
+        self._own_process = bool(own_process)
         super().__init__(node_name, **kwargs)
         self.device = None
         self.core = None
@@ -240,7 +242,7 @@ class BridgeNode(Node):
             prio = 0 if backend == "sim" and (self.lockstep or not sim_inline) else 50
         if exec_prio is None:
             exec_prio = max(prio - 5, 0) if prio > 0 else 0
-        if prio > 0 and exec_prio >= prio:
+        if exec_prio > 0 and exec_prio >= prio:
             raise NodeConfigError(f"executor_priority: must be below realtime_priority ({prio}) so that the "
                                   f"loop thread preempts the executor, got {exec_prio}")
         if loss_limit is None:
@@ -316,20 +318,18 @@ class BridgeNode(Node):
         stamp0 = 0 if self.lockstep else self.get_clock().now().nanoseconds
         self.core = BridgeCore(cfg, bus, on_sample=self._publish_sample, stamp0_ns=stamp0,
                                on_event=lambda level, text: self._events.append((level, text)))
-        self.core.start()
-        self.executor_priority = exec_prio
+        # executor_priority for every thread of this process, when the process is the
+        # bridge's (main(); not a test's): after the DDS threads exist and before the loop
+        # thread starts, so that no thread of this process that may hold the GIL runs with
+        # normal priority once the loop runs (it inherits FIFO and raises itself above it).
+        # The executor's threads, created later by this thread, inherit the policy too.
         self.executor_scheduling = "normal (not applied: the node is not its process's main)"
-
-    def apply_executor_priority(self) -> str:
-        """``executor_priority`` for every other thread of this process (``main`` calls it:
-        the whole process is the bridge's there, not a test's).  After the loop thread
-        (which sets its own priority) and the DDS threads exist; the executor's threads,
-        created later by the calling thread, inherit the policy."""
-        self.executor_scheduling = raise_other_threads(self.executor_priority)
-        if self.executor_scheduling.startswith("normal (") or "failed" in self.executor_scheduling:
-            self.get_logger().warning(f"executor_priority: {self.executor_scheduling}; expect more missed "
-                                      "deadlines on a busy machine")
-        return self.executor_scheduling
+        if self._own_process:
+            self.executor_scheduling = raise_other_threads(exec_prio)
+            if self.executor_scheduling.startswith("normal (") or "failed" in self.executor_scheduling:
+                self.get_logger().warning(f"executor_priority: {self.executor_scheduling}; expect more "
+                                          "missed deadlines on a busy machine")
+        self.core.start()
 
     def open_sim_bus(self) -> Transport:
         """``backend:=sim``: another node on the bus between the bridge and the emulator
@@ -507,11 +507,7 @@ def diagnostic_values(snap: dict) -> list[tuple[str, str]]:
 
 
 def main(args=None, default_robot: str = "fivebar") -> int:
-    def make():
-        node = BridgeNode(default_robot=default_robot)
-        node.apply_executor_priority()
-        return node
-    return run(make, args)
+    return run(lambda: BridgeNode(default_robot=default_robot, own_process=True), args)
 
 
 if __name__ == "__main__":

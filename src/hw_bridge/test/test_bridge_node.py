@@ -263,6 +263,7 @@ def test_hardware_backend_against_an_emulated_daq_on_a_virtual_bus(fivebar, chan
     ({"backend": "hardware", "can__interface": "no_such_interface"}, "can.interface"),
     ({"realtime_priority": 50, "executor_priority": 50}, "executor_priority"),
     ({"executor_priority": 100}, "executor_priority"),
+    ({"realtime_priority": 0, "executor_priority": 45}, "executor_priority"),
 ])
 def test_bad_parameters_stop_the_node_naming_the_parameter(params, name):
     with pytest.raises(NodeConfigError, match=name.replace(".", r"\.")):
