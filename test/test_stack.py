@@ -166,6 +166,25 @@ class Watcher:
         return fut
 
 
+def enable_until_driving(w, calls: int = 3, wait_s: float = 2.0):
+    """Call enable until the bridge applies a command (a non-zero effort in joint_states
+    after the call), at most ``calls`` times; (calls made, driving, last response).
+
+    With timeout_latch the bridge latches a timeout when no command is applied within
+    command_timeout (20 ms) of the enable. This VM's hypervisor stops it for longer than
+    that at times (100 ms measured: the DAQ watchdog then trips too), and an operator
+    would enable again; so does this.  What the tests assert holds either way: nothing
+    is applied before an enable."""
+    response = None
+    for i in range(1, calls + 1):
+        response = wait_for(w.call_enable(), 10)
+        t_en = time.time_ns()
+        w.wait_for_stamp(t_en + int(wait_s * 1e9))
+        if any(np.any(e != 0) for _, e in w.efforts_after(t_en)):
+            return i, True, response
+    return calls, False, response
+
+
 def wait_for(fut, timeout):
     """The Trigger response's success flag (None if no answer within ``timeout`` s)."""
     t0 = time.time()
@@ -253,11 +272,8 @@ def test_killed_controller_zeroes_the_output_and_a_new_one_needs_enable(tmp_path
             while time.time() < deadline and not w.commands:
                 time.sleep(0.1)
             assert w.commands, "the controller never sent a command"
-            wait_for(w.call_enable(), 10)
-            t_en = time.time_ns()
-            while time.time() < deadline and not any(np.any(e != 0) for _, e in w.efforts_after(t_en)):
-                time.sleep(0.1)
-            assert any(np.any(e != 0) for _, e in w.efforts_after(t_en)), "the stack never drove the robot"
+            result["first_enables"], ok, _ = enable_until_driving(w)
+            assert ok, "the stack never drove the robot"
             time.sleep(2.0)
             ctrl.kill()
             ctrl.wait(10)
@@ -280,10 +296,7 @@ def test_killed_controller_zeroes_the_output_and_a_new_one_needs_enable(tmp_path
             w.wait_for_stamp(first_new + int(1e9))
             after = [e for s, e in w.efforts_after(first_new)]
             result["latched_zero"] = bool(after) and all(np.all(e == 0) for e in after)
-            result["enable"] = wait_for(w.call_enable(), 10)
-            t_en = time.time_ns()
-            w.wait_for_stamp(t_en + int(1e9))
-            result["driving_again"] = any(np.any(e != 0) for _, e in w.efforts_after(t_en))
+            result["enables"], result["driving_again"], result["enable"] = enable_until_driving(w)
         except BaseException as exc:
             result["error"] = exc
         finally:
@@ -302,7 +315,8 @@ def test_killed_controller_zeroes_the_output_and_a_new_one_needs_enable(tmp_path
                 print(f"--- {name}:\n{output(p)}")
         raise result["error"]
     print(f"output zero {result['zero_after_ns'] / 1e6:.2f} ms after the last command was applied "
-          f"(timeout {timeout_s * 1e3} ms)")
+          f"(timeout {timeout_s * 1e3} ms); enable calls until driving: {result.get('first_enables')} at the "
+          f"start, {result.get('enables')} after the restart")
     # timeout + one cycle; + one more where two successive commands quantise to the same DAC
     # codes (the application sample found from the held effort is then one cycle early)
     assert result["zero_after_ns"] <= (timeout_s + 0.002) * 1e9 + 1e5, result
