@@ -184,6 +184,14 @@ class PoseController(ABC):
         return ControlOutput(False, reason, z, self._err[:self.n].copy(), self._err[self.n:].copy(),
                              z.copy(), np.zeros(self.n, dtype=bool))
 
+    @staticmethod
+    def _bad_reference(ref: Reference) -> str:
+        """Why the reference is unusable ('' if finite); checked only once a step failed."""
+        for name, v in (("chi_d", ref.chi), ("chi_dot_d", ref.chi_dot), ("chi_ddot_d", ref.chi_ddot)):
+            if not np.all(np.isfinite(v)):
+                return f"reference {name} contains NaN or Inf: {np.asarray(v).tolist()}"
+        return ""
+
     def compute(self, state: PoseState, ref: Reference, dt: float) -> ControlOutput:
         """One control step at sample period ``dt`` (s), which integrators use."""
         n = self.n
@@ -191,11 +199,17 @@ class PoseController(ABC):
         if not state.ok:
             self._err[:] = 0.0
             return self._fail(f"measured state unusable: {state.reason}")
+        if not (dt > 0.0 and math.isfinite(dt)):
+            self._err[:] = 0.0
+            return self._fail(f"sample period dt must be finite and > 0, got {dt!r}")
         err = self._err
         laws.pose_errors(state.buf, off, n, ref.buf, self._angular, err)
         dbuf = state.buf
         Y = self._noY
         if self.law_id == laws.PD_PRECOMPENSATION:
+            why = self._bad_reference(ref)      # before the model, which would raise on it
+            if why:
+                return self._fail(why)
             d = self.model.state_from_pose(ref.chi, ref.chi_dot)
             if not d.ok:
                 return self._fail(f"desired pose unusable: {d.reason}")
@@ -213,7 +227,8 @@ class PoseController(ABC):
             worst = min(st, key=st.get)
             return self._fail(f"too near a singularity: {worst} = {st[worst]:.3g} < {self.margin_stop:.3g}")
         if code != 0:
-            return self._fail("non-finite effort computed (model evaluated too near a singularity)")
+            return self._fail(self._bad_reference(ref)
+                              or "non-finite effort computed (model evaluated too near a singularity)")
         return ControlOutput(True, "", out[:n], err[:n].copy(), err[n:].copy(), out[n:2 * n],
                              out[2 * n:] > 0.5)
 

@@ -176,3 +176,32 @@ def test_gain_matrix_forms():
     np.testing.assert_allclose(gain_matrix([1, 3], 2, "k"), np.diag([1, 3]))
     full = [[2.0, 0.5], [0.5, 1.0]]
     np.testing.assert_allclose(gain_matrix(full, 2, "k"), full)
+
+
+@pytest.mark.parametrize("name", CONTROLLER_ORDER)
+@pytest.mark.parametrize("part", [0, 1, 2])
+def test_a_non_finite_reference_is_refused_naming_it(sample, name, part):
+    """NaN/Inf in chi_d, chi_dot_d or chi_ddot_d: zero effort, the reason names the part,
+    and no internal state (integral, adaptive estimate) is advanced."""
+    st, ref, _, _ = sample
+    c = ctrl(name)
+    internal0 = {k: v.copy() for k, v in c.internal_state().items()}
+    buf = ref.buf.copy()
+    buf[2 * part + 1] = np.nan if part != 1 else np.inf
+    out = c.compute(st, Reference.from_buffer(buf), DT)
+    label = ("chi_d", "chi_dot_d", "chi_ddot_d")[part]
+    if name in ("pd", "pid") and part == 2:
+        # these laws do not use the desired acceleration: the step succeeds, and stays finite
+        assert out.ok and np.all(np.isfinite(out.tau)), out.reason
+        return
+    assert not out.ok and np.all(out.tau == 0.0)
+    assert f"reference {label} contains NaN or Inf" in out.reason, out.reason
+    for k, v in c.internal_state().items():
+        np.testing.assert_array_equal(v, internal0[k])
+
+
+@pytest.mark.parametrize("dt", [0.0, -1e-3, float("nan"), float("inf")])
+def test_a_bad_sample_period_is_refused_naming_it(sample, dt):
+    st, ref, _, _ = sample
+    out = ctrl("pid").compute(st, ref, dt)
+    assert not out.ok and np.all(out.tau == 0.0) and "sample period dt" in out.reason
