@@ -59,7 +59,7 @@ from robot_models.description import load_description  # noqa: E402
 from hw_bridge import protocol as P  # noqa: E402
 from hw_bridge.bridge import BridgeConfig, BridgeCore  # noqa: E402
 from hw_bridge.device import device_from_description  # noqa: E402
-from hw_bridge.rt import reduce_timer_slack  # noqa: E402
+from pose_control.rt import reduce_timer_slack  # noqa: E402
 from hw_bridge.simlink import SimLink  # noqa: E402
 from hw_bridge.testing import six_axis_device  # noqa: E402
 from hw_bridge.transport import Transport, open_bus  # noqa: E402

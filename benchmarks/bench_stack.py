@@ -13,6 +13,7 @@
 
     python benchmarks/bench_stack.py [--robot fivebar] [--realtime 60] [--lockstep 5]
                                      [--bridge-param realtime_priority:=0] [--floor 10]
+                                     [--param controller:realtime_priority:=40]
 """
 from __future__ import annotations
 
@@ -41,6 +42,16 @@ def _num(v):
         return v
 
 
+def _extra(args) -> dict[str, list[str]]:
+    extra = {"bridge": list(args.bridge_param)}
+    for item in args.param:
+        node, sep, assignment = item.partition(":")
+        if not sep or ":=" not in assignment:
+            raise SystemExit(f"--param {item!r}: expected NODE:NAME:=VALUE")
+        extra.setdefault(node, []).append(assignment)
+    return extra
+
+
 def cpu_jiffies() -> tuple[int, int]:
     """(steal, total) jiffies of all CPUs since boot, from /proc/stat."""
     with open("/proc/stat", encoding="ascii") as fh:
@@ -56,7 +67,7 @@ def bare_loop(seconds: float, priority: int = 50) -> dict:
     """A 1 kHz loop that does nothing, timed as the bridge's: how late each tick wakes."""
     import time
     import numpy as np
-    from hw_bridge.rt import reduce_timer_slack, set_realtime_priority
+    from pose_control.rt import reduce_timer_slack, set_realtime_priority
     import threading
 
     out = {}
@@ -92,6 +103,8 @@ def main(argv=None) -> int:
     ap.add_argument("--lockstep", type=float, default=5.0, help="seconds (0: skip)")
     ap.add_argument("--bridge-param", action="append", default=[], metavar="NAME:=VALUE",
                     help="extra bridge parameter for the realtime run, e.g. realtime_priority:=0")
+    ap.add_argument("--param", action="append", default=[], metavar="NODE:NAME:=VALUE",
+                    help="extra parameter of any node for the realtime run, e.g. controller:realtime_priority:=40")
     ap.add_argument("--floor", type=float, default=0.0, help="seconds of a bare 1 kHz loop first (0: skip)")
     args = ap.parse_args(argv)
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
@@ -104,7 +117,7 @@ def main(argv=None) -> int:
         if args.realtime > 0:
             j0 = cpu_jiffies()
             doc = run_stack(args.robot, args.controller, "realtime", args.realtime, os.path.join(tmp, "rt"),
-                            extra={"bridge": args.bridge_param}, plots=False)
+                            extra=_extra(args), plots=False)
             vm_steal = steal_percent(j0, cpu_jiffies())
             m = doc["controllers"][args.controller]
             bridge = doc["ros"]["diagnostics"].get("hw_bridge", {})
@@ -116,7 +129,10 @@ def main(argv=None) -> int:
             rt.update({"cpu_percent": doc["ros"]["cpu_percent"], "rms_error_mm": m["rms_error_mm"],
                        "rms_error_mm_inprocess_delay1": ref["rms_error_mm"],
                        "missing_samples": m["missing_samples"], "vm_steal_percent": vm_steal,
-                       "executor_scheduling": bridge.get("executor_scheduling"), "error": doc.get("error")})
+                       "executor_scheduling": bridge.get("executor_scheduling"),
+                       "node_scheduling": {k: v.get("scheduling") for k, v in doc["ros"]["diagnostics"].items()
+                                           if k != "hw_bridge"},
+                       "error": doc.get("error")})
             out["realtime"] = rt
         if args.lockstep > 0:
             doc = run_stack(args.robot, args.controller, "lockstep", args.lockstep, os.path.join(tmp, "ls"),

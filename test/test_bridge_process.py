@@ -7,7 +7,9 @@
   this VM's slow phases), exit code 0 on SIGINT;
 * a bad parameter: exit code 2 and a message naming it;
 * ``python -m hw_bridge.device_main`` (sim_device): exit 0 on SIGTERM, 2 on a bad
-  interface.
+  interface;
+* a pose_control node with ``realtime_priority``: every thread of its process FIFO at
+  that priority (when permitted), exit 0 on SIGINT; an out-of-range value exits 2.
 
 Each test bounds its own duration; the children inherit this process's
 ROS_DOMAIN_ID and ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST (root conftest.py).
@@ -216,3 +218,45 @@ def test_bridge_process_without_a_daq_faults_and_exits_0_on_sigterm():
             break
     assert any("state fault" in x and "no DEVICE_STATUS" in x for x in lines), "".join(lines)
     assert stop(proc, signal.SIGTERM) == 0, "".join(lines)
+
+
+@pytest.mark.ros
+@pytest.mark.timeout(180)
+def test_node_realtime_priority_applies_to_every_thread_of_its_process():
+    env = child_env()
+    proc = subprocess.Popen([sys.executable, "-m", "pose_control.forward_kinematics_node", "--ros-args",
+                             "-r", "__ns:=/rt_test", "-p", "realtime_priority:=40"],
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    out_lines = []
+    reader = threading.Thread(target=lambda: out_lines.extend(proc.stdout), daemon=True)
+    reader.start()
+    try:
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 120 and proc.poll() is None and \
+                not any("realtime_priority:" in line for line in out_lines):
+            time.sleep(0.1)
+        time.sleep(0.5)                                   # the executor's threads exist by now
+        threads = thread_scheduling(proc.pid)
+    finally:
+        rc = stop(proc, signal.SIGINT)
+    reader.join(5)
+    said = [line for line in out_lines if "realtime_priority:" in line]
+    print(f"threads: {sorted(threads)}; said: {said}")
+    assert rc == 0, "".join(out_lines)
+    assert said, "".join(out_lines)
+    assert len(threads) >= 3
+    if "not permitted" in said[0]:
+        assert all(policy == 0 for _, policy, _ in threads), threads
+    else:
+        assert "SCHED_FIFO 40" in said[0], said
+        assert all(t[1:] == (1, 40) for t in threads), threads
+
+
+@pytest.mark.ros
+@pytest.mark.timeout(120)
+def test_node_realtime_priority_out_of_range_exits_2():
+    out = subprocess.run([sys.executable, "-m", "pose_control.controller_node", "--ros-args",
+                          "-p", "realtime_priority:=100"], env=child_env(), capture_output=True, text=True,
+                         timeout=100)
+    assert out.returncode == 2, out.stdout + out.stderr
+    assert "realtime_priority" in out.stdout + out.stderr

@@ -7,5 +7,5 @@
 * ``bridge``         - the ROS-free bridge core: states, command checks, the two timing modes
 * ``bridge_node``    - the rclpy node (``ros2 run hw_bridge bridge``)
 * ``device_main``    - the emulator as its own process (``ros2 run hw_bridge sim_device``)
-* ``rt``             - thread scheduling helpers; ``testing`` - stand-ins for tests and benchmarks
+* ``testing``        - stand-ins for tests and benchmarks (thread scheduling: ``pose_control.rt``)
 """

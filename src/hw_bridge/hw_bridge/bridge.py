@@ -39,7 +39,7 @@ from robot_models.signal_chain import SignalChain, filter_alpha
 
 from . import protocol as P
 from .protocol import AxisLayout, ProtocolError
-from .rt import name_thread, reduce_timer_slack, set_realtime_priority
+from pose_control.rt import name_thread, reduce_timer_slack, set_realtime_priority
 from .scalar_chain import ScalarChain, ScalarDecoder, ScalarVelocity
 from .transport import Transport, TransportError
 

@@ -50,7 +50,7 @@ from robot_models.signal_chain import SignalChain
 from pose_control.cdr import JointStateWriter, locate_float64_multiarray
 from .bridge import FAULT, ESTOP, TIMEOUT, BridgeConfig, BridgeConfigError, BridgeCore
 from .device import DEFAULT_PEAK_TIME, DEFAULT_WATCHDOG, device_from_description
-from .rt import raise_other_threads
+from pose_control.rt import raise_other_threads
 from .simlink import SimLink
 from .transport import Transport, TransportError, open_bus, parse_options
 

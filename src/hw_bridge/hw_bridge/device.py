@@ -38,7 +38,7 @@ from robot_models.simulation import Plant, PlantError
 
 from . import protocol as P
 from .protocol import AxisLayout, ProtocolError
-from .rt import name_thread, reduce_timer_slack, set_realtime_priority
+from pose_control.rt import name_thread, reduce_timer_slack, set_realtime_priority
 from .scalar_chain import ScalarChain
 from .transport import Transport, TransportError
 

@@ -67,6 +67,16 @@ def declare_robot(node: Node, default_robot: str) -> RobotDescription:
     return desc
 
 
+def declare_realtime_priority(node: Node) -> int:
+    """The ``realtime_priority`` parameter of a pose_control node (node_main.run applies it)."""
+    return declare(node, "realtime_priority", 0, "SCHED_FIFO priority of every thread of this node's process "
+                   "(executor and DDS threads), applied once the node is built; below the bridge's "
+                   "executor_priority (45) so that the bridge preempts it. Needs CAP_SYS_NICE or an rtprio "
+                   "limit, else a warning and normal scheduling. 0: normal scheduling. For the nodes on the "
+                   "sensor -> command path (forward_kinematics, controller) in realtime runs on a small PC: "
+                   "docs/PERFORMANCE.md.", lo=0, hi=99)
+
+
 def declare_mode(node: Node) -> tuple[str, bool]:
     """``mode`` and ``qos_reliable`` (default: reliable in lockstep, best effort in realtime)."""
     mode = declare(node, "mode", "realtime", "Timing mode of the stack (docs/INTERFACES.md).", choices=MODES)

@@ -37,6 +37,8 @@ class ControllerNode(Node):
         self.desc = common.declare_robot(self, default_robot)
         self.model = m = self.desc.model
         self.mode, reliable = common.declare_mode(self)
+        self.realtime_priority = common.declare_realtime_priority(self)
+        self.scheduling = "normal"
         name = common.declare(self, "controller", "computed_torque", "Pose-space control law.",
                               choices=CONTROLLER_ORDER)
         gains = self.desc.gains_for(name) if name in self.desc.gains else {}
@@ -185,6 +187,7 @@ class ControllerNode(Node):
         values = dict(self.counts)
         values["compute_us"] = self.compute_us.summary()
         values["controller"] = self.ctrl.name
+        values["scheduling"] = self.scheduling
         st = common.status(f"{self.get_namespace().strip('/')}/controller", self.model.name, level, msg, values)
         self.diag_pub.publish(common.diagnostics_msg(self, [st]))
 

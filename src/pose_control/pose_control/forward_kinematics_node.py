@@ -28,6 +28,8 @@ class ForwardKinematicsNode(Node):
         self.desc = common.declare_robot(self, default_robot)
         self.model = m = self.desc.model
         self.mode, reliable = common.declare_mode(self)
+        self.realtime_priority = common.declare_realtime_priority(self)
+        self.scheduling = "normal"
         self.config_divider = common.declare(
             self, "configuration_divider", 10, "Publish `configuration` (for visualisation) every this many "
             "samples (10: 100 Hz at 1 kHz); `pose` is published every sample.", lo=1, hi=1000)
@@ -98,6 +100,7 @@ class ForwardKinematicsNode(Node):
         values = {"published": self.published, "failed": self.failed, "rejected": self.rejected,
                   "compute_us": self.compute_us.summary()}
         values.update({f"min_{k}": v for k, v in self.min_margins.items()})
+        values["scheduling"] = self.scheduling
         self.min_margins = {}
         st = common.status(f"{self.get_namespace().strip('/')}/forward_kinematics", self.model.name, level, msg,
                            values)

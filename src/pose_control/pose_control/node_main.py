@@ -36,6 +36,21 @@ def stream_qos(reliable: bool, depth: int = 1) -> QoSProfile:
                       reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT)
 
 
+def _apply_realtime_priority(node) -> None:
+    """A node's ``realtime_priority`` (common.declare_realtime_priority) for all threads
+    of this process; the outcome is kept in ``node.scheduling`` for its diagnostics.
+    Only here, in the process's own main: never inside a test process."""
+    prio = int(getattr(node, "realtime_priority", 0) or 0)
+    if prio <= 0:
+        return
+    from .rt import raise_other_threads
+    node.scheduling = raise_other_threads(prio)
+    if not node.scheduling.startswith("SCHED_FIFO") or "failed" in node.scheduling:
+        node.get_logger().warning(f"realtime_priority: {node.scheduling}; running with normal scheduling")
+    else:
+        node.get_logger().info(f"realtime_priority: {node.scheduling}")
+
+
 def make_executor():
     if EventsExecutor is not None:
         return EventsExecutor()
@@ -56,7 +71,8 @@ def run(node_factory, args=None) -> int:
     previous = {s: signal.signal(s, _on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
         node = node_factory()
-        executor = make_executor()
+        _apply_realtime_priority(node)
+        executor = make_executor()       # its threads inherit the scheduling of this one
         executor.add_node(node)
         # a node may end the run itself (e.g. a fixed duration) by completing this future
         node.stop_future = stop

@@ -1,4 +1,5 @@
-"""Scheduling of the 1 kHz threads (the bridge's loop, the emulator's).
+"""Scheduling of the 1 kHz threads (the bridge's loop, the emulator's, and the nodes'
+``realtime_priority``); ROS-free, shared by pose_control and hw_bridge.
 
 Linux only, best effort: each call reports what it achieved instead of raising,
 so that a bridge without the privilege still runs (with normal scheduling and a

@@ -39,6 +39,8 @@ class TrajectoryNode(Node):
         self.desc = common.declare_robot(self, default_robot)
         self.model = m = self.desc.model
         self.mode, reliable = common.declare_mode(self)
+        self.realtime_priority = common.declare_realtime_priority(self)
+        self.scheduling = "normal"
         spec = dict(self.desc.trajectory)
         kind = common.declare(self, "trajectory.kind", spec.get("kind", "circle"),
                               "Trajectory kind (robot_models.trajectories.make_trajectory).",
@@ -132,7 +134,8 @@ class TrajectoryNode(Node):
         msg = "running" if started else (self.last_reason or "waiting for joint_states")
         st = common.status(f"{self.get_namespace().strip('/')}/trajectory", self.model.name, level, msg, {
             "published": self.published, "rejected": self.rejected, "approx_time_s": t,
-            "duration_s": self.traj.duration, "finished": started and t >= self.traj.duration})
+            "duration_s": self.traj.duration, "finished": started and t >= self.traj.duration,
+            "scheduling": self.scheduling})
         self.diag_pub.publish(common.diagnostics_msg(self, [st]))
 
 
