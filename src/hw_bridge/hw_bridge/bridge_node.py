@@ -48,9 +48,9 @@ from robot_models.description import load_description
 from robot_models.signal_chain import SignalChain
 
 from pose_control.cdr import JointStateWriter, locate_float64_multiarray
+from pose_control.rt import raise_other_threads
 from .bridge import FAULT, ESTOP, TIMEOUT, BridgeConfig, BridgeConfigError, BridgeCore
 from .device import DEFAULT_PEAK_TIME, DEFAULT_WATCHDOG, device_from_description
-from pose_control.rt import raise_other_threads
 from .simlink import SimLink
 from .transport import Transport, TransportError, open_bus, parse_options
 
