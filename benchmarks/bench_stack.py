@@ -24,6 +24,7 @@ import sys
 import tempfile
 
 from pose_control.bringup import run_stack
+from pose_control.rt import cpu_jiffies, steal_percent
 from robot_models.description import load_description
 from robot_models.report import metrics
 from robot_models.simulate import build_run
@@ -50,17 +51,6 @@ def _extra(args) -> dict[str, list[str]]:
             raise SystemExit(f"--param {item!r}: expected NODE:NAME:=VALUE")
         extra.setdefault(node, []).append(assignment)
     return extra
-
-
-def cpu_jiffies() -> tuple[int, int]:
-    """(steal, total) jiffies of all CPUs since boot, from /proc/stat."""
-    with open("/proc/stat", encoding="ascii") as fh:
-        fields = [int(x) for x in fh.readline().split()[1:]]
-    return fields[7], sum(fields[:8])
-
-
-def steal_percent(before, after) -> float:
-    return round(100.0 * (after[0] - before[0]) / max(after[1] - before[1], 1), 2)
 
 
 def bare_loop(seconds: float, priority: int = 50) -> dict:

@@ -24,9 +24,12 @@ from pathlib import Path
 
 import pytest
 
+from pose_control.rt import cpu_jiffies, steal_percent
+
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("robot_models", "pose_control", "hw_bridge")
 EXTRA = os.environ.get("BRIDGE_EXTRA_ARGS", "").split()
+STEAL_LIMIT_PERCENT = 3.0      # as test_stack.py: above it, timing says nothing about the software
 
 
 def child_env():
@@ -123,8 +126,10 @@ def test_bridge_process_publishes_at_1khz_and_exits_0_on_sigint():
         threads = thread_scheduling(proc.pid)
         n0, t1 = len(stamps), time.monotonic()
         d0 = dict(diag[-1]) if diag else {}
+        j0 = cpu_jiffies()
         time.sleep(5.0)
         n1, t2 = len(stamps), time.monotonic()
+        steal = steal_percent(j0, cpu_jiffies())
         time.sleep(0.6)                                   # the next diagnostics (2 Hz)
         d1 = dict(diag[-1]) if diag else {}
         window = stamps[n0:n1]
@@ -136,7 +141,7 @@ def test_bridge_process_publishes_at_1khz_and_exits_0_on_sigint():
         bridge_says = ", ".join(f"{k} {d0.get(k)} -> {d1.get(k)}" for k in keys)
         print(f"\njoint_states: {n1 - n0} messages in {t2 - t1:.3f} s = {rate:.1f} Hz "
               f"({distinct} distinct stamps spanning {span_ms:.0f} ms, {slots - distinct} samples "
-              f"missing, {skipped} skipped by the bridge); bridge: {bridge_says}")
+              f"missing, {skipped} skipped by the bridge); hypervisor steal {steal} %; bridge: {bridge_says}")
         rc = stop(proc, signal.SIGINT)
         done.set_result(True)
         th.join(5)
@@ -152,7 +157,10 @@ def test_bridge_process_publishes_at_1khz_and_exits_0_on_sigint():
     assert abs(span_ms - 5000.0) < 50.0, span_ms             # the schedule keeps real time
     # every missing sample was counted (skipped), up to 0.2 % lost in transport
     assert slots - distinct <= skipped + 10, (slots - distinct, skipped, bridge_says)
-    assert rate >= 800.0, f"{rate:.1f} Hz; bridge: {bridge_says}; output:\n{''.join(out_lines[-20:])}"
+    # the received rate is a machine figure: bounded only while the hypervisor leaves the VM
+    # alone (at 7-14 % steal a bare 1 kHz loop with no work misses 5-11 % of its ticks here)
+    if steal < STEAL_LIMIT_PERCENT:
+        assert rate >= 800.0, f"{rate:.1f} Hz; bridge: {bridge_says}; output:\n{''.join(out_lines[-20:])}"
     # realtime sim defaults: the loop thread SCHED_FIFO 50, every other thread of the
     # process (executor, DDS) FIFO 45 below it; without the privilege all normal, and said
     print(f"threads: {sorted(threads)}; diagnostics: scheduling {d1.get('scheduling')!r}, "

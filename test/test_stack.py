@@ -77,18 +77,35 @@ def test_hexapod_lockstep_stack_equals_the_inprocess_simulation(tmp_path):
     assert m["rms_orientation_error_mrad"] == pytest.approx(ref["rms_orientation_error_mrad"], rel=1e-6)
 
 
+#: above this share of the CPU taken by the hypervisor during a realtime run, the run says
+#: nothing about the software (a bare loop then misses 5-11 % of 1 ms deadlines here)
+STEAL_LIMIT_PERCENT = 3.0
+
+
 def test_realtime_stack_tracks_like_the_simulation(tmp_path):
     """Realtime on this machine: the tracking figure stays within 20 % of lockstep's (the
     in-process simulation is lockstep's, exactly, by the tests above). Timing figures are
     reported by benchmarks/bench_stack.py, not asserted here."""
+    from pose_control.rt import cpu_jiffies, steal_percent
+
+    j0 = cpu_jiffies()
     doc = bringup(tmp_path, 93, mode="realtime", duration=8.0)
+    steal = steal_percent(j0, cpu_jiffies())
     m = doc["controllers"]["computed_torque"]
+    bridge = doc["ros"]["diagnostics"]["hw_bridge"]
+    print(f"realtime: {m['missing_samples']} of {m['samples']} samples not recorded, RMS {m['rms_error_mm']:.4f} "
+          f"mm, bridge {bridge.get('state')}, missed deadlines {bridge.get('missed_deadlines')}, "
+          f"hypervisor steal {steal} %")
+    if steal >= STEAL_LIMIT_PERCENT:
+        # the hypervisor took so much of this VM's CPU that a bare 1 kHz loop with no work
+        # misses 5-11 % of its deadlines (docs/PERFORMANCE.md): nothing realtime can be judged
+        pytest.skip(f"hypervisor steal {steal} % during the run (>= {STEAL_LIMIT_PERCENT} %): realtime "
+                    f"figures cannot be judged on this machine now")
     ref = inprocess("fivebar", "computed_torque", 8.0, 1)
     # samples the recorder did not see (a loaded machine drops some) are left out of the RMS;
     # how many is a benchmark figure, here only enough must remain for a meaningful RMS
     assert m["missing_samples"] < 0.5 * m["samples"]
     assert m["rms_error_mm"] == pytest.approx(ref["rms_error_mm"], rel=0.2)
-    bridge = doc["ros"]["diagnostics"]["hw_bridge"]
     assert int(bridge["commands_applied"]) > 0 and bridge["state"] == "enabled"
 
 

@@ -14,6 +14,9 @@ warning), as ros2_control's controller manager does.
   CAP_SYS_NICE or an rtprio limit (``/etc/security/limits.conf``:
   ``@realtime - rtprio 99``).  Measured on a loaded 2-core machine (load 3, other
   processes CPU-bound): ticks skipped for lateness fell from 6 % to 0.4 %.
+* :func:`cpu_jiffies`, :func:`steal_percent` - the CPU time the hypervisor took from
+  this VM (/proc/stat "steal") over an interval: on this project's VMs it decides how
+  many deadlines anything can keep (docs/PERFORMANCE.md).
 * :func:`raise_other_threads` - SCHED_FIFO for every thread of the process that
   still has normal scheduling (the rclpy executor, the DDS threads).  Why: the
   loop thread needs the GIL after each wake-up; when a normal-priority thread of
@@ -89,3 +92,18 @@ def raise_other_threads(priority: int) -> str:
             return (f"normal (SCHED_FIFO {priority} not permitted: {exc})" if raised == 0 else
                     f"SCHED_FIFO {priority} for {raised} threads, then failed: {exc}")
     return f"SCHED_FIFO {priority} ({raised} threads)"
+
+
+def cpu_jiffies() -> tuple[int, int]:
+    """(steal, total) jiffies of all CPUs since boot, from /proc/stat ((0, 0) elsewhere)."""
+    try:
+        with open("/proc/stat", encoding="ascii") as fh:
+            fields = [int(x) for x in fh.readline().split()[1:]]
+    except (OSError, ValueError):
+        return 0, 0
+    return fields[7], sum(fields[:8])
+
+
+def steal_percent(before: tuple[int, int], after: tuple[int, int]) -> float:
+    """Percent of all CPU time between two :func:`cpu_jiffies` readings that was stolen."""
+    return round(100.0 * (after[0] - before[0]) / max(after[1] - before[1], 1), 2)

@@ -74,3 +74,13 @@ def test_raise_other_threads_zero_leaves_everything_normal():
     r = run_child(0)
     assert r["raise"] == "normal"
     assert r["sched"]["plain"] == [0, 0] and r["sched"]["late"] == [0, 0]
+
+
+def test_steal_percent_and_cpu_jiffies():
+    sys.path.insert(0, str(ROOT / "src" / "pose_control"))
+    from pose_control.rt import cpu_jiffies, steal_percent
+    assert steal_percent((10, 1000), (15, 1100)) == 5.0
+    assert steal_percent((0, 0), (0, 0)) == 0.0            # no time passed: no division by zero
+    a = cpu_jiffies()
+    b = cpu_jiffies()
+    assert b[0] >= a[0] and b[1] >= a[1] and 0.0 <= steal_percent(a, b) <= 100.0
