@@ -5,7 +5,7 @@ PYTHON ?= $(shell command -v python3.11 || command -v python3)
 VENV   ?= .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.requirements-installed
-PKGS   := robot_models pose_control hw_bridge fivebar_control hexapod_control
+PKGS   := robot_models ros_plumbing pose_control hw_bridge stack_bringup fivebar_control hexapod_control
 empty :=
 space := $(empty) $(empty)
 export PYTHONPATH := $(subst $(space),:,$(addprefix $(CURDIR)/src/,$(PKGS)))
@@ -36,7 +36,7 @@ test: $(STAMP)
 ## The ROS 2 stack (bridge with the emulated hardware + FK + trajectory + controller
 ## as separate processes) on the thesis trajectory; report in results/<robot>-<controller>.
 demo: $(STAMP)
-	$(PY) -m pose_control.bringup --robot $(ROBOT) --controller $(CONTROLLER) --mode $(MODE) \
+	$(PY) -m stack_bringup.bringup --robot $(ROBOT) --controller $(CONTROLLER) --mode $(MODE) \
 	    --duration $(DURATION) --out $(OUT)/$(ROBOT)-$(CONTROLLER)
 
 ## The in-process closed-loop simulation of every controller, with hardware effects.

@@ -45,7 +45,7 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-for pkg in ("robot_models", "pose_control", "hw_bridge"):
+for pkg in ("robot_models", "ros_plumbing", "hw_bridge"):
     p = str(ROOT / "src" / pkg)
     if p not in sys.path:
         sys.path.insert(0, p)
@@ -59,7 +59,7 @@ from robot_models.description import load_description  # noqa: E402
 from hw_bridge import protocol as P  # noqa: E402
 from hw_bridge.bridge import BridgeConfig, BridgeCore  # noqa: E402
 from hw_bridge.device import device_from_description  # noqa: E402
-from pose_control.rt import reduce_timer_slack  # noqa: E402
+from ros_plumbing.rt import reduce_timer_slack  # noqa: E402
 from hw_bridge.simlink import SimLink  # noqa: E402
 from hw_bridge.testing import six_axis_device  # noqa: E402
 from hw_bridge.transport import Transport, open_bus  # noqa: E402
@@ -107,13 +107,13 @@ def bench_node(robot: str, seconds: float, root: Path, params: list[str]) -> dic
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
 
-    from pose_control.messages import effort_codec, stamp_to_ns
-    from pose_control.node_main import make_executor, stream_qos
+    from ros_plumbing.messages import effort_codec, stamp_to_ns
+    from ros_plumbing.node_main import make_executor, stream_qos
 
     desc = load_description(robot)
     ns = f"/bench_{robot}_{os.getpid()}"
     env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join(str(root / "src" / p) for p in ("robot_models", "pose_control", "hw_bridge"))
+    env["PYTHONPATH"] = os.pathsep.join(str(root / "src" / p) for p in ("robot_models", "ros_plumbing", "hw_bridge"))
     cmd = [sys.executable, "-m", "hw_bridge.bridge_node", "--ros-args", "-r", f"__ns:={ns}",
            "-p", f"robot:={robot}"]
     for p in params:
@@ -193,7 +193,7 @@ def bench_node(robot: str, seconds: float, root: Path, params: list[str]) -> dic
 _FLOOR_SUB = """
 import sys, threading, rclpy
 from sensor_msgs.msg import JointState
-from pose_control.node_main import make_executor, stream_qos
+from ros_plumbing.node_main import make_executor, stream_qos
 rclpy.init()
 node = rclpy.create_node("bench_floor_sub")
 node.create_subscription(JointState, sys.argv[1], lambda raw: None, stream_qos(False), raw=True)
@@ -209,8 +209,8 @@ def bench_floor(seconds: float) -> dict:
     import rclpy
     from sensor_msgs.msg import JointState
 
-    from pose_control.node_main import stream_qos
-    from pose_control.cdr import JointStateWriter
+    from ros_plumbing.node_main import stream_qos
+    from ros_plumbing.cdr import JointStateWriter
 
     reduce_timer_slack()
     n = int(seconds * 1000)
@@ -272,7 +272,7 @@ def bench_work(n: int, cycles: int, link: str, publisher=None) -> dict:
                        feedback_timeout=0.05 if link == "virtual" else None, command_timeout=1.0)
     on_sample = None
     if publisher is not None:
-        from pose_control.cdr import JointStateWriter
+        from ros_plumbing.cdr import JointStateWriter
         writer = JointStateWriter(names)
 
         def on_sample(s):
@@ -380,7 +380,7 @@ def bench_realtime(seconds: float, priority: int) -> dict:
     import rclpy
     from rclpy.parameter import Parameter
 
-    from pose_control.node_main import make_executor
+    from ros_plumbing.node_main import make_executor
     from hw_bridge.bridge_node import BridgeNode
 
     rclpy.init()
@@ -450,7 +450,7 @@ def main(argv=None) -> int:
         from rclpy.node import Node
         from sensor_msgs.msg import JointState
 
-        from pose_control.node_main import stream_qos
+        from ros_plumbing.node_main import stream_qos
         have_ros = True
     except ImportError:
         have_ros = False

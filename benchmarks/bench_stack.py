@@ -23,8 +23,8 @@ import os
 import sys
 import tempfile
 
-from pose_control.bringup import run_stack
-from pose_control.rt import cpu_jiffies, steal_percent
+from stack_bringup.bringup import run_stack
+from ros_plumbing.rt import cpu_jiffies, steal_percent
 from robot_models.description import load_description
 from robot_models.report import metrics
 from robot_models.simulate import build_run
@@ -57,7 +57,7 @@ def bare_loop(seconds: float, priority: int = 50) -> dict:
     """A 1 kHz loop that does nothing, timed as the bridge's: how late each tick wakes."""
     import time
     import numpy as np
-    from pose_control.rt import reduce_timer_slack, set_realtime_priority
+    from ros_plumbing.rt import reduce_timer_slack, set_realtime_priority
     import threading
 
     out = {}

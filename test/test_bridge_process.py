@@ -24,10 +24,10 @@ from pathlib import Path
 
 import pytest
 
-from pose_control.rt import cpu_jiffies, steal_percent
+from ros_plumbing.rt import cpu_jiffies, steal_percent
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ("robot_models", "pose_control", "hw_bridge")
+PACKAGES = ("robot_models", "ros_plumbing", "pose_control", "hw_bridge")
 EXTRA = os.environ.get("BRIDGE_EXTRA_ARGS", "").split()
 STEAL_LIMIT_PERCENT = 3.0      # as test_stack.py: above it, timing says nothing about the software
 

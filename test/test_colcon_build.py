@@ -13,11 +13,13 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ["robot_models", "pose_control", "hw_bridge", "fivebar_control", "hexapod_control"]
+PACKAGES = ["robot_models", "ros_plumbing", "pose_control", "hw_bridge", "stack_bringup", "fivebar_control",
+            "hexapod_control"]
 # the executables the README documents, per package
 EXECUTABLES = {
     "robot_models": ["simulate"],
-    "pose_control": ["trajectory", "forward_kinematics", "controller", "bringup"],
+    "pose_control": ["trajectory", "forward_kinematics", "controller"],
+    "stack_bringup": ["bringup"],
     "hw_bridge": ["bridge", "sim_device"],
     "fivebar_control": ["trajectory", "forward_kinematics", "controller", "bridge", "sim_device", "bringup"],
     "hexapod_control": ["trajectory", "forward_kinematics", "controller", "bridge", "sim_device", "bringup"],

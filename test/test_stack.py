@@ -34,7 +34,7 @@ def env(domain):
 def bringup(tmp_path, domain, robot="fivebar", controller="computed_torque", mode="lockstep", duration=1.0,
             extra=()):
     out = tmp_path / f"{robot}-{controller}-{mode}"
-    cmd = [sys.executable, "-m", "pose_control.bringup", "--robot", robot, "--controller", controller,
+    cmd = [sys.executable, "-m", "stack_bringup.bringup", "--robot", robot, "--controller", controller,
            "--mode", mode, "--duration", str(duration), "--out", str(out), "--no-plots"]
     for p in extra:
         cmd += ["--param", p]
@@ -86,7 +86,7 @@ def test_realtime_stack_tracks_like_the_simulation(tmp_path):
     """Realtime on this machine: the tracking figure stays within 20 % of lockstep's (the
     in-process simulation is lockstep's, exactly, by the tests above). Timing figures are
     reported by benchmarks/bench_stack.py, not asserted here."""
-    from pose_control.rt import cpu_jiffies, steal_percent
+    from ros_plumbing.rt import cpu_jiffies, steal_percent
 
     j0 = cpu_jiffies()
     doc = bringup(tmp_path, 93, mode="realtime", duration=8.0)
@@ -120,8 +120,8 @@ class Watcher:
         from std_msgs.msg import Float64MultiArray
         from std_srvs.srv import Trigger
 
-        from pose_control.cdr import JointStateReader, parse_float64_multiarray
-        from pose_control.node_main import stream_qos
+        from ros_plumbing.cdr import JointStateReader, parse_float64_multiarray
+        from ros_plumbing.node_main import stream_qos
 
         rclpy.init(domain_id=domain)      # the stack's domain, not this process's default
         self.node = Node("watcher", namespace="/fivebar")
@@ -266,7 +266,7 @@ def test_killed_controller_zeroes_the_output_and_a_new_one_needs_enable(tmp_path
     from rclpy.task import Future
     import rclpy
 
-    from pose_control.node_main import make_executor
+    from ros_plumbing.node_main import make_executor
 
     domain = 94
     timeout_s = 0.02
@@ -344,7 +344,7 @@ def test_killed_controller_zeroes_the_output_and_a_new_one_needs_enable(tmp_path
 def test_out_of_workspace_trajectory_stops_the_node_and_no_command_is_sent(tmp_path):
     import rclpy
 
-    from pose_control.node_main import make_executor
+    from ros_plumbing.node_main import make_executor
 
     domain = 95
     bridge = start("hw_bridge.bridge_node", domain, "mode:=realtime")

@@ -7,6 +7,7 @@
   <maintainer email="maintainers@parallel-robots.example.org">Pose-control maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>stack_bringup</exec_depend>
   <exec_depend>pose_control</exec_depend>
   <exec_depend>hw_bridge</exec_depend>
   <exec_depend>robot_models</exec_depend>

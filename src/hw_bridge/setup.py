@@ -1,6 +1,3 @@
-import os
-from glob import glob
-
 from setuptools import find_packages, setup
 
 package_name = "hw_bridge"
@@ -12,8 +9,6 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{package_name}"]),
         (f"share/{package_name}", ["package.xml", f"{package_name}/hw_bridge.dbc"]),
-        (os.path.join("share", package_name, "config"), glob("config/*.yaml")),
-        (os.path.join("share", package_name, "launch"), glob("launch/*.launch.py")),
     ],
     package_data={package_name: ["hw_bridge.dbc"]},
     install_requires=["setuptools"],

@@ -3,12 +3,13 @@
 <package format="3">
   <name>pose_control</name>
   <version>0.1.0</version>
-  <description>Robot-agnostic rclpy nodes of the pose-space control stack: trajectory, forward_kinematics, controller, bringup and recording.</description>
+  <description>Robot-agnostic rclpy nodes of the pose-space control stack: trajectory, forward_kinematics, controller.</description>
   <maintainer email="maintainers@parallel-robots.example.org">Pose-control maintainers</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>robot_models</exec_depend>
+  <exec_depend>ros_plumbing</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>

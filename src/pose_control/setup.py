@@ -1,6 +1,3 @@
-import os
-from glob import glob
-
 from setuptools import find_packages, setup
 
 package_name = "pose_control"
@@ -12,20 +9,17 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{package_name}"]),
         (f"share/{package_name}", ["package.xml"]),
-        (os.path.join("share", package_name, "config"), glob("config/*.yaml")),
-        (os.path.join("share", package_name, "launch"), glob("launch/*.launch.py")),
     ],
     install_requires=["setuptools"],
     zip_safe=False,
     maintainer="Pose-control maintainers",
     maintainer_email="maintainers@parallel-robots.example.org",
-    description="Robot-agnostic rclpy nodes of the pose-space control stack: trajectory, forward_kinematics, controller, bringup and recording.",
+    description="Robot-agnostic rclpy nodes of the pose-space control stack: trajectory, forward_kinematics, controller.",
     license="Apache-2.0",
     extras_require={"test": ["pytest"]},
     entry_points={"console_scripts": [
         "trajectory = pose_control.trajectory_node:main",
         "forward_kinematics = pose_control.forward_kinematics_node:main",
         "controller = pose_control.controller_node:main",
-        "bringup = pose_control.bringup:main",
     ]},
 )

@@ -4,7 +4,7 @@ import os
 
 from ament_index_python.packages import get_package_share_directory
 
-from pose_control.launch_description import stack_launch_description
+from stack_bringup.launch_description import stack_launch_description
 
 
 def generate_launch_description():

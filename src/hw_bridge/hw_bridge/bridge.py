@@ -36,10 +36,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from robot_models.signal_chain import SignalChain, filter_alpha
+from ros_plumbing.rt import name_thread, reduce_timer_slack, set_realtime_priority
+from ros_plumbing.stats import RollingStats
 
 from . import protocol as P
 from .protocol import AxisLayout, ProtocolError
-from pose_control.rt import name_thread, reduce_timer_slack, set_realtime_priority
 from .scalar_chain import ScalarChain, ScalarDecoder, ScalarVelocity
 from .transport import Transport, TransportError
 
@@ -181,50 +182,6 @@ class Sample:
                 f"velocity={self.velocity_list}, effort={self.effort_list}, device_state={self.device_state})")
 
 
-class RingStats:
-    """Recent values (a ring of ``size``) for percentiles, plus the all-time maximum.
-
-    ``add`` is a store into an ``array('d')`` (the loop calls it a few times per
-    sample); the percentiles are computed only when :meth:`summary` is called."""
-
-    def __init__(self, size: int):
-        self.size = int(size)
-        self.buf = array("d", bytes(8 * self.size))
-        self.count = 0
-        self.max_all = 0.0
-
-    def add(self, x: float) -> None:
-        self.buf[self.count % self.size] = x
-        self.count += 1
-        if x > self.max_all:
-            self.max_all = x
-
-    def values(self) -> np.ndarray:
-        return np.frombuffer(self.buf, dtype=float)[:min(self.count, self.size)].copy()
-
-    def summary(self) -> dict:
-        v = self.values()
-        if v.size == 0:
-            return {"p50": 0.0, "p99": 0.0, "max": 0.0, "max_all": 0.0, "count": 0}
-        p50, p99 = np.percentile(v, [50, 99])
-        return {"p50": float(p50), "p99": float(p99),
-                "max": float(v.max()), "max_all": float(self.max_all), "count": int(self.count)}
-
-
-def classify_rejection(reason: str) -> str:
-    """Counter name for a decoder's rejection reason (pose_control.messages)."""
-    r = reason.lower()
-    if "length" in r:
-        return "length"
-    if "nan" in r or "inf" in r:
-        return "nonfinite"
-    if "data_offset" in r or "layout" in r:
-        return "layout"
-    if "stamp" in r:
-        return "stamp"
-    return "layout"
-
-
 class BridgeCore:
     """The CAN side of the bridge (see the module docstring).
 
@@ -308,11 +265,11 @@ class BridgeCore:
         self.last_device_error = ""
         # statistics
         w = config.stats_window
-        self.period_stats = RingStats(w)
-        self.work_stats = RingStats(w)
-        self.cpu_stats = RingStats(w)
-        self.late_stats = RingStats(w)         # realtime: tick start - its absolute deadline
-        self.age_stats = RingStats(w)
+        self.period_stats = RollingStats(w)
+        self.work_stats = RollingStats(w)
+        self.cpu_stats = RollingStats(w)
+        self.late_stats = RollingStats(w)         # realtime: tick start - its absolute deadline
+        self.age_stats = RollingStats(w)
         self.c = {k: 0 for k in (
             "samples", "feedback_missing", "feedback_late", "stale_feedback", "missed_deadlines", "skipped_samples",
             "commands_received", "commands_applied", "commands_rejected", "commands_saturated",
@@ -456,11 +413,12 @@ class BridgeCore:
                 self._cmd_event.set()
             return "" if ok else "CAN send failed"
 
-    def reject(self, reason: str) -> None:
-        """Count a command the node could not decode (wrong length, NaN, bad stamp)."""
+    def reject(self, kind: str, reason: str) -> None:
+        """Count a command the node could not decode under ``kind`` (length, layout,
+        stamp, nonfinite: ros_plumbing.messages.Rejection)."""
         with self._lock:
             self.c["commands_received"] += 1
-            self._reject(classify_rejection(reason), reason)
+            self._reject(kind, reason)
 
     def enable(self) -> tuple[bool, str]:
         """Leave disabled/timeout/estop/fault; commands stamped before this call are ignored."""

@@ -23,7 +23,6 @@ from __future__ import annotations
 import collections
 import dataclasses
 import itertools
-import math
 import os
 import struct
 import sys
@@ -31,8 +30,7 @@ import sys
 import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-from rclpy.exceptions import ParameterException, ParameterUninitializedException
+from rclpy.exceptions import ParameterUninitializedException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile
@@ -41,14 +39,14 @@ from std_msgs.msg import Float64MultiArray
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from pose_control.messages import STAMP_WORDS, effort_codec, joint_state
-from pose_control.node_main import NodeConfigError, run, stream_qos
 from robot_models.base import ConfigError
 from robot_models.description import load_description
 from robot_models.signal_chain import SignalChain
-
-from pose_control.cdr import JointStateWriter, locate_float64_multiarray
-from pose_control.rt import raise_other_threads
+from ros_plumbing.cdr import JointStateWriter, locate_float64_multiarray
+from ros_plumbing.messages import STAMP_WORDS, Rejection, check_stamp, check_words, effort_codec, joint_state
+from ros_plumbing.node_main import NodeConfigError, run, stream_qos
+from ros_plumbing.parameters import declare
+from ros_plumbing.rt import raise_other_threads
 from .bridge import FAULT, ESTOP, TIMEOUT, BridgeConfig, BridgeConfigError, BridgeCore
 from .device import DEFAULT_PEAK_TIME, DEFAULT_WATCHDOG, device_from_description
 from .simlink import SimLink
@@ -78,23 +76,9 @@ class BridgeNode(Node):
             raise
 
     # ============================================================ parameters
-    def _declare(self, name, default, description, *, lo=None, hi=None, choices=None):
-        d = ParameterDescriptor(description=description, read_only=True)
-        if choices:
-            d.additional_constraints = "one of: " + ", ".join(choices)
-        if lo is not None:
-            if isinstance(default, float) or default == _T.DOUBLE:
-                d.floating_point_range = [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
-            else:
-                d.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
-        try:
-            self.declare_parameter(name, default, d)
-        except (ParameterException, ValueError, TypeError) as exc:
-            raise NodeConfigError(f"{name}: {exc}") from None
-        value = self._get(name)
-        if choices and value not in choices:
-            raise NodeConfigError(f"{name}: {value!r} is not one of {list(choices)}")
-        return value
+    def _declare(self, name, default, description, **kwargs):
+        """Every bridge parameter is read-only (ros_plumbing.parameters.declare)."""
+        return declare(self, name, default, description, read_only=True, **kwargs)
 
     def _get(self, name):
         try:
@@ -295,7 +279,7 @@ class BridgeNode(Node):
         qos = stream_qos(self.reliable)
         self._codec = effort_codec(names, model.effort_units)
         self._js_pub = self.create_publisher(JointState, "joint_states", qos)
-        # the 1 kHz messages in their serialized form (pose_control.cdr), where the
+        # the 1 kHz messages in their serialized form (ros_plumbing.cdr), where the
         # middleware's encoding is the one the writer checked; message objects otherwise
         self._js_writer = JointStateWriter(names)
         self._js_msg = None
@@ -382,31 +366,26 @@ class BridgeNode(Node):
 
     def _on_command_raw(self, raw: bytes) -> None:
         """effort_command as received (serialized): the common little-endian form is read
-        in place (pose_control.cdr); anything else goes through rclpy's deserializer."""
+        in place (ros_plumbing.cdr); anything else goes through rclpy's deserializer."""
         found = locate_float64_multiarray(raw)
         if found is None:
             try:
                 msg = deserialize_message(raw, Float64MultiArray)
             except Exception as exc:  # noqa: BLE001 - bytes rclpy cannot read either
-                self._command_rejected(f"layout: message cannot be deserialized ({exc})")
+                self._command_rejected(Rejection("layout", f"layout: message cannot be deserialized ({exc})"))
                 return
             self._on_command(msg)
             return
         data_offset, count, off = found
-        if count != self._n_words:
-            self._command_rejected(f"wrong length {count}, expected {self._n_words}")
-            return
-        if data_offset != STAMP_WORDS:
-            self._command_rejected(f"layout.data_offset {data_offset}, expected {STAMP_WORDS}")
-            return
-        words = self._words.unpack_from(raw, off)
-        sec, nsec = words[0], words[1]
-        if not (math.isfinite(sec) and math.isfinite(nsec)) or sec < 0 or not (0 <= nsec < 1e9) \
-                or sec != int(sec) or nsec != int(nsec):
-            self._command_rejected(f"invalid stamp words ({sec!r}, {nsec!r})")
+        why = check_words(data_offset, count, self._n_words)
+        if why is None:
+            words = self._words.unpack_from(raw, off)
+            why = check_stamp(words[0], words[1])
+        if why is not None:
+            self._command_rejected(why)
             return
         # NaN/Inf in the payload: the core rejects and counts it (nonfinite)
-        self._submit(int(sec) * 1_000_000_000 + int(nsec), words[STAMP_WORDS:])
+        self._submit(int(words[0]) * 1_000_000_000 + int(words[1]), words[STAMP_WORDS:])
 
     def _on_command(self, msg: Float64MultiArray) -> None:
         stamp, payload, reason = self._codec.decode(msg)
@@ -415,9 +394,9 @@ class BridgeNode(Node):
             return
         self._submit(stamp, payload)
 
-    def _command_rejected(self, reason: str) -> None:
-        self.core.reject(reason)
-        self.get_logger().warning(f"effort_command rejected: {reason}", throttle_duration_sec=1.0)
+    def _command_rejected(self, why: Rejection) -> None:
+        self.core.reject(why.kind, why.text)
+        self.get_logger().warning(f"effort_command rejected: {why.text}", throttle_duration_sec=1.0)
 
     def _submit(self, stamp: int, payload) -> None:
         why = self.core.submit(stamp, payload)

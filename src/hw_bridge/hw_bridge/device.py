@@ -20,7 +20,7 @@ is integrated up to that instant first: a true zero-order hold).  ``lockstep``
 command latched before it, which is :mod:`robot_models.engine`'s order with no
 delay; wall time plays no part.
 
-Values the seeds do not give live in the robot's YAML (``robot_models/robots``),
+Values the thesis and the data sheets do not give live in the robot's YAML (``robot_models/robots``),
 marked as assumptions; ``peak_time`` is this module's one addition (AMC BE15A8
 class amplifiers allow peak current for about 2 s: an ASSUMPTION).
 """
@@ -35,10 +35,10 @@ import numpy as np
 
 from robot_models.signal_chain import EFFORT_PER_AMP, SignalChain
 from robot_models.simulation import Plant, PlantError
+from ros_plumbing.rt import name_thread, reduce_timer_slack, set_realtime_priority
 
 from . import protocol as P
 from .protocol import AxisLayout, ProtocolError
-from pose_control.rt import name_thread, reduce_timer_slack, set_realtime_priority
 from .scalar_chain import ScalarChain
 from .transport import Transport, TransportError
 

@@ -1,9 +1,14 @@
-"""Stand-ins for robots whose model is not in this branch (tests and benchmarks).
+"""Stand-ins for the bridge's tests and benchmarks.
+
+* :class:`DecoupledAxesPlant` - n independent axes whose motion under a constant effort
+  is known in closed form, so the bridge's and the emulator's arithmetic can be
+  checked exactly, on any number of axes (:func:`six_axis_device`: the 6-axis frame
+  layout, two command and three feedback frames, without the Hexapod's model);
+* :class:`FakeClock`, :func:`drain`, :func:`command_sets` - a clock under the test's
+  control and helpers that read what went over the bus.
 
 The production device always takes the robot's model from
-``robot_models.description.load_description``; these exist so that the n-axis
-paths (6 axes: two command frames, three feedback frames) are exercised before a
-6-axis model lands.
+``robot_models.description.load_description``.
 """
 from __future__ import annotations
 

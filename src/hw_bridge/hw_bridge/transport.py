@@ -15,7 +15,7 @@ interface python-can knows works through the default opener) and returns a
 * ``shutdown()`` is safe to call twice; the transport is a context manager, like
   python-can's ``BusABC``.
 
-The ``virtual`` interface is in-process only (ENVIRONMENT.md): the ``sim`` backend
+The ``virtual`` interface is in-process only (its channels live in a module-level dict): the ``sim`` backend
 and the tests put the bridge and the emulated DAQ on one virtual channel.
 """
 from __future__ import annotations

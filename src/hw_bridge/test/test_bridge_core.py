@@ -124,8 +124,8 @@ def test_invalid_commands_are_rejected_and_counted(rt):
     assert "nonfinite" in core.submit(stamp, [1, 2, np.nan, 0, 0, 0])
     assert "nonfinite" in core.submit(stamp, [1, 2, np.inf, 0, 0, 0])
     assert "future" in core.submit(core.stamp_of(5), np.ones(6))
-    core.reject("wrong length 3, expected 8")
-    core.reject("payload contains NaN or Inf")
+    core.reject("length", "wrong length 3, expected 8")
+    core.reject("nonfinite", "payload contains NaN or Inf")
     snap = core.snapshot()
     assert snap["rejected"]["length"] == 2 and snap["rejected"]["nonfinite"] == 3
     assert snap["rejected"]["future"] == 1 and snap["counters"]["commands_rejected"] == 6

@@ -121,7 +121,7 @@ def test_command_and_feedback_round_trip(fd, data):
 
 # ----------------------------------------------------------------- bus load
 def test_classic_frame_bits_match_the_literature():
-    # ENVIRONMENT.md: 8-byte frame 111 (no stuffing) to 135 (worst case) bits, 0-byte 47 to 55
+    # worked by hand (docs/PROTOCOL.md): 8-byte frame 111 (no stuffing) to 135 (worst case) bits, 0-byte 47 to 55
     assert P.classic_frame_bits(8, stuffing=False) == 111
     assert P.classic_frame_bits(8) == 135
     assert P.classic_frame_bits(0, stuffing=False) == 47

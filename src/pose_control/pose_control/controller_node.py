@@ -24,9 +24,11 @@ from std_srvs.srv import Trigger
 from robot_models.base import ConfigError
 from robot_models.controllers import CONTROLLER_ORDER, Reference, make_controller
 
-from . import common
-from .messages import controller_state_codec, desired_codec, effort_codec, pose_codec
-from .node_main import NodeConfigError, run, stream_qos
+from ros_plumbing import diagnostics as diag
+from ros_plumbing import parameters as params
+from ros_plumbing.messages import controller_state_codec, desired_codec, effort_codec, pose_codec
+from ros_plumbing.stats import RollingStats
+from ros_plumbing.node_main import NodeConfigError, run, stream_qos
 
 GAIN_KEYS = ("kp", "kv", "ki", "integral_limit", "lambda", "kd", "gamma", "theta0")
 
@@ -34,21 +36,21 @@ GAIN_KEYS = ("kp", "kv", "ki", "integral_limit", "lambda", "kd", "gamma", "theta
 class ControllerNode(Node):
     def __init__(self, default_robot: str = "fivebar"):
         super().__init__("controller")
-        self.desc = common.declare_robot(self, default_robot)
+        self.desc = params.declare_robot(self, default_robot)
         self.model = m = self.desc.model
-        self.mode, reliable = common.declare_mode(self)
-        self.realtime_priority = common.declare_realtime_priority(self)
+        self.mode, reliable = params.declare_mode(self)
+        self.realtime_priority = params.declare_realtime_priority(self)
         self.scheduling = "normal"
-        name = common.declare(self, "controller", "computed_torque", "Pose-space control law.",
+        name = params.declare(self, "controller", "computed_torque", "Pose-space control law.",
                               choices=CONTROLLER_ORDER)
         gains = self.desc.gains_for(name) if name in self.desc.gains else {}
         for key in GAIN_KEYS:
-            v = common.declare_array(self, f"gains.{key}", f"Gain {key} of the law (diagonal or scalar).")
+            v = params.declare_array(self, f"gains.{key}", f"Gain {key} of the law (diagonal or scalar).")
             if v:
                 gains[key] = v[0] if len(v) == 1 else v
-        limit = common.declare(self, "apply_effort_limit", True, "Saturate the effort to the actuators' "
+        limit = params.declare(self, "apply_effort_limit", True, "Saturate the effort to the actuators' "
                                "effort_limit (flagged and counted); the bridge limits it again.")
-        self.dt_nominal = common.declare(self, "dt", 0.001, "Nominal sample period (s), used when two "
+        self.dt_nominal = params.declare(self, "dt", 0.001, "Nominal sample period (s), used when two "
                                          "consecutive stamps do not give it.", lo=1e-5, hi=0.1)
         try:
             self.ctrl = make_controller(name, m, gains, self.desc.chain.effort_limit
@@ -71,18 +73,18 @@ class ControllerNode(Node):
         self.last_command = None
         self.counts = {"commands": 0, "refused": 0, "rejected_inputs": 0, "unmatched": 0, "saturated": 0}
         self.last_reason = ""
-        self.compute_us = common.Stats()
-        self.throttle = common.Throttle()
+        self.compute_us = RollingStats()
+        self.throttle = diag.Throttle()
         qos = stream_qos(reliable)
         self.cmd_pub = self.create_publisher(Float64MultiArray, "effort_command", qos)
         # monitoring stream, off the control path: reliable and queued so recorders miss nothing
         self.state_pub = self.create_publisher(Float64MultiArray, "controller_state", 200)
-        # raw subscriptions: the bytes are read in place (pose_control.cdr)
+        # raw subscriptions: the bytes are read in place (ros_plumbing.cdr)
         self.create_subscription(Float64MultiArray, "pose", self.on_pose, qos, raw=True)
         self.create_subscription(Float64MultiArray, "desired", self.on_desired, stream_qos(reliable, depth=4),
                                  raw=True)
         self.create_service(Trigger, "~/reset", self.on_reset)
-        self.diag_pub = self.create_publisher(common.DiagnosticArray, "/diagnostics", 10)
+        self.diag_pub = self.create_publisher(diag.DiagnosticArray, "/diagnostics", 10)
         self.create_timer(0.5, self.publish_diagnostics)
         self._warm_up()
         self.get_logger().info(f"{name} controller for {m.name}, gains {self.ctrl.gains}")
@@ -179,17 +181,17 @@ class ControllerNode(Node):
         return response
 
     def publish_diagnostics(self):
-        level, msg = common.OK, "ok"
+        level, msg = diag.OK, "ok"
         if self.counts["refused"] or self.counts["rejected_inputs"]:
-            level, msg = common.WARN, self.last_reason
+            level, msg = diag.WARN, self.last_reason
         if self.counts["commands"] == 0:
-            level, msg = common.WARN, self.last_reason or "no inputs yet (pose, desired)"
+            level, msg = diag.WARN, self.last_reason or "no inputs yet (pose, desired)"
         values = dict(self.counts)
         values["compute_us"] = self.compute_us.summary()
         values["controller"] = self.ctrl.name
         values["scheduling"] = self.scheduling
-        st = common.status(f"{self.get_namespace().strip('/')}/controller", self.model.name, level, msg, values)
-        self.diag_pub.publish(common.diagnostics_msg(self, [st]))
+        st = diag.status(f"{self.get_namespace().strip('/')}/controller", self.model.name, level, msg, values)
+        self.diag_pub.publish(diag.diagnostics_msg(self, [st]))
 
 
 def main(args=None, default_robot: str = "fivebar") -> int:

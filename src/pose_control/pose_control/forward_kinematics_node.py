@@ -17,20 +17,22 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from . import common
-from .messages import JointStateInput, joint_state, pose_codec
-from .node_main import run, stream_qos
+from ros_plumbing import diagnostics as diag
+from ros_plumbing import parameters as params
+from ros_plumbing.messages import JointStateInput, joint_state, pose_codec
+from ros_plumbing.stats import RollingStats
+from ros_plumbing.node_main import run, stream_qos
 
 
 class ForwardKinematicsNode(Node):
     def __init__(self, default_robot: str = "fivebar"):
         super().__init__("forward_kinematics")
-        self.desc = common.declare_robot(self, default_robot)
+        self.desc = params.declare_robot(self, default_robot)
         self.model = m = self.desc.model
-        self.mode, reliable = common.declare_mode(self)
-        self.realtime_priority = common.declare_realtime_priority(self)
+        self.mode, reliable = params.declare_mode(self)
+        self.realtime_priority = params.declare_realtime_priority(self)
         self.scheduling = "normal"
-        self.config_divider = common.declare(
+        self.config_divider = params.declare(
             self, "configuration_divider", 10, "Publish `configuration` (for visualisation) every this many "
             "samples (10: 100 Hz at 1 kHz); `pose` is published every sample.", lo=1, hi=1000)
         self.codec = pose_codec(m)
@@ -43,15 +45,15 @@ class ForwardKinematicsNode(Node):
         self.rejected = 0
         self.last_reason = ""
         self.min_margins = {}
-        self.compute_us = common.Stats()
-        self.throttle = common.Throttle()
+        self.compute_us = RollingStats()
+        self.throttle = diag.Throttle()
         qos = stream_qos(reliable)
         self.pose_pub = self.create_publisher(Float64MultiArray, "pose", qos)
         self.config_pub = self.create_publisher(JointState, "configuration", qos)
         self.js_in = JointStateInput(m.joint_names)
-        # raw: the bytes are read in place (pose_control.cdr), rclpy's message objects cost ~10x
+        # raw: the bytes are read in place (ros_plumbing.cdr), rclpy's message objects cost ~10x
         self.sub = self.create_subscription(JointState, "joint_states", self.on_joint_states, qos, raw=True)
-        self.diag_pub = self.create_publisher(common.DiagnosticArray, "/diagnostics", 10)
+        self.diag_pub = self.create_publisher(diag.DiagnosticArray, "/diagnostics", 10)
         self.create_timer(0.5, self.publish_diagnostics)
         # compile / load the kernels now, not on the first live sample
         m.state_from_joints(m.home(), np.zeros(m.n))
@@ -91,20 +93,20 @@ class ForwardKinematicsNode(Node):
             self.get_logger().warning(reason)
 
     def publish_diagnostics(self):
-        level, msg = common.OK, "ok"
+        level, msg = diag.OK, "ok"
         margin = min(self.min_margins.values()) if self.min_margins else 1.0
         if self.failed:
-            level, msg = common.ERROR, self.last_reason
+            level, msg = diag.ERROR, self.last_reason
         elif margin < self.model.singularity_margin:
-            level, msg = common.WARN, f"near a singularity: smallest measure {margin:.3f}"
+            level, msg = diag.WARN, f"near a singularity: smallest measure {margin:.3f}"
         values = {"published": self.published, "failed": self.failed, "rejected": self.rejected,
                   "compute_us": self.compute_us.summary()}
         values.update({f"min_{k}": v for k, v in self.min_margins.items()})
         values["scheduling"] = self.scheduling
         self.min_margins = {}
-        st = common.status(f"{self.get_namespace().strip('/')}/forward_kinematics", self.model.name, level, msg,
+        st = diag.status(f"{self.get_namespace().strip('/')}/forward_kinematics", self.model.name, level, msg,
                            values)
-        self.diag_pub.publish(common.diagnostics_msg(self, [st]))
+        self.diag_pub.publish(diag.diagnostics_msg(self, [st]))
 
 
 def main(args=None, default_robot: str = "fivebar") -> int:

@@ -25,9 +25,10 @@ from std_msgs.msg import Float64MultiArray
 from robot_models.base import ConfigError
 from robot_models.trajectories import TrajectoryError, make_trajectory
 
-from . import common
-from .messages import JointStateInput, desired_codec
-from .node_main import NodeConfigError, run, stream_qos
+from ros_plumbing import diagnostics as diag
+from ros_plumbing import parameters as params
+from ros_plumbing.messages import JointStateInput, desired_codec
+from ros_plumbing.node_main import NodeConfigError, run, stream_qos
 
 SCALAR_KEYS = ("radius", "omega", "kappa", "duration", "move_time")
 ARRAY_KEYS = ("start", "center", "goal", "chi0", "A", "B", "C")
@@ -36,31 +37,31 @@ ARRAY_KEYS = ("start", "center", "goal", "chi0", "A", "B", "C")
 class TrajectoryNode(Node):
     def __init__(self, default_robot: str = "fivebar"):
         super().__init__("trajectory")
-        self.desc = common.declare_robot(self, default_robot)
+        self.desc = params.declare_robot(self, default_robot)
         self.model = m = self.desc.model
-        self.mode, reliable = common.declare_mode(self)
-        self.realtime_priority = common.declare_realtime_priority(self)
+        self.mode, reliable = params.declare_mode(self)
+        self.realtime_priority = params.declare_realtime_priority(self)
         self.scheduling = "normal"
         spec = dict(self.desc.trajectory)
-        kind = common.declare(self, "trajectory.kind", spec.get("kind", "circle"),
+        kind = params.declare(self, "trajectory.kind", spec.get("kind", "circle"),
                               "Trajectory kind (robot_models.trajectories.make_trajectory).",
                               choices=("circle", "ramped_harmonic", "point_to_point"))
         if kind != spec.get("kind"):
             spec = {"kind": kind}
         for key in SCALAR_KEYS:
-            v = common.declare(self, f"trajectory.{key}", float(spec.get(key, math.nan)),
+            v = params.declare(self, f"trajectory.{key}", float(spec.get(key, math.nan)),
                                f"Trajectory {key} (SI units). NaN: not used / from the description.",
                                allow_nan=True)
             if not math.isnan(v):
                 spec[key] = v
         for key in ARRAY_KEYS:
-            v = common.declare_array(self, f"trajectory.{key}", f"Trajectory {key} (pose vector, SI units).")
+            v = params.declare_array(self, f"trajectory.{key}", f"Trajectory {key} (pose vector, SI units).")
             if v:
                 spec[key] = v
         for key in list(spec):
             if key not in ("kind",) + SCALAR_KEYS + ARRAY_KEYS:
                 raise NodeConfigError(f"robot description trajectory.{key}: not a trajectory parameter")
-        self.max_start_error = common.declare(
+        self.max_start_error = params.declare(
             self, "max_start_error", 0.005, "Largest distance (m, or rad for angles) between the measured "
             "pose and the trajectory's start for the motion to begin.", lo=0.0, hi=1.0)
         try:
@@ -75,17 +76,17 @@ class TrajectoryNode(Node):
         self.buf = np.zeros(3 * m.n)
         self.t0_ns = None
         self.last_published = None
-        self.dt_ns = int(round(1e9 * common.declare(self, "dt", 0.001, "Sample period of the bridge (s).",
+        self.dt_ns = int(round(1e9 * params.declare(self, "dt", 0.001, "Sample period of the bridge (s).",
                                                     lo=1e-5, hi=0.1)))
         self.published = 0
         self.rejected = 0
         self.last_reason = ""
-        self.throttle = common.Throttle()
+        self.throttle = diag.Throttle()
         self.pub = self.create_publisher(Float64MultiArray, "desired", stream_qos(reliable, depth=4))
         self.js_in = JointStateInput(m.joint_names)
         self.sub = self.create_subscription(JointState, "joint_states", self.on_joint_states, stream_qos(reliable),
                                             raw=True)
-        self.diag_pub = self.create_publisher(common.DiagnosticArray, "/diagnostics", 10)
+        self.diag_pub = self.create_publisher(diag.DiagnosticArray, "/diagnostics", 10)
         self.create_timer(0.5, self.publish_diagnostics)
         self.start_chi = self.traj.sample(0.0)[0]
 
@@ -130,13 +131,13 @@ class TrajectoryNode(Node):
     def publish_diagnostics(self):
         t = 0.0 if self.t0_ns is None else (self.last_published - self.t0_ns) * 1e-9
         started = self.t0_ns is not None
-        level = common.OK if started else common.WARN
+        level = diag.OK if started else diag.WARN
         msg = "running" if started else (self.last_reason or "waiting for joint_states")
-        st = common.status(f"{self.get_namespace().strip('/')}/trajectory", self.model.name, level, msg, {
+        st = diag.status(f"{self.get_namespace().strip('/')}/trajectory", self.model.name, level, msg, {
             "published": self.published, "rejected": self.rejected, "approx_time_s": t,
             "duration_s": self.traj.duration, "finished": started and t >= self.traj.duration,
             "scheduling": self.scheduling})
-        self.diag_pub.publish(common.diagnostics_msg(self, [st]))
+        self.diag_pub.publish(diag.diagnostics_msg(self, [st]))
 
 
 def main(args=None, default_robot: str = "fivebar") -> int:

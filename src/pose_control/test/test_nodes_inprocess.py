@@ -15,8 +15,8 @@ from std_msgs.msg import Float64MultiArray  # noqa: E402
 
 from pose_control.controller_node import ControllerNode  # noqa: E402
 from pose_control.forward_kinematics_node import ForwardKinematicsNode  # noqa: E402
-from pose_control.messages import effort_codec, joint_state  # noqa: E402
-from pose_control.node_main import NodeConfigError, make_executor, stream_qos  # noqa: E402
+from ros_plumbing.messages import effort_codec, joint_state  # noqa: E402
+from ros_plumbing.node_main import NodeConfigError, make_executor, stream_qos  # noqa: E402
 from pose_control.trajectory_node import TrajectoryNode  # noqa: E402
 from robot_models.description import load_description  # noqa: E402
 from robot_models.signal_chain import EncoderDecoder, VelocityEstimator  # noqa: E402

@@ -15,8 +15,8 @@ from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray
 
-from .cdr import parse_float64_multiarray
-from .messages import STAMP_WORDS
+from ros_plumbing.cdr import parse_float64_multiarray
+from ros_plumbing.messages import STAMP_WORDS
 
 
 class Recorder(Node):

@@ -13,15 +13,15 @@ import sys
 
 def for_robot(robot: str):
     def trajectory():
-        from .trajectory_node import main
+        from pose_control.trajectory_node import main
         return main(sys.argv, default_robot=robot)
 
     def forward_kinematics():
-        from .forward_kinematics_node import main
+        from pose_control.forward_kinematics_node import main
         return main(sys.argv, default_robot=robot)
 
     def controller():
-        from .controller_node import main
+        from pose_control.controller_node import main
         return main(sys.argv, default_robot=robot)
 
     def bridge():

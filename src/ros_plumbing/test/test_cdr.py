@@ -1,4 +1,4 @@
-"""pose_control.cdr against rclpy's own serialization: the JointState the bridge writes
+"""ros_plumbing.cdr against rclpy's own serialization: the JointState the bridge writes
 as bytes is the message rclpy writes, and the Float64MultiArray reader returns what
 rclpy reads."""
 import numpy as np
@@ -10,7 +10,7 @@ from rclpy.serialization import deserialize_message, serialize_message  # noqa: 
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout  # noqa: E402
 
-from pose_control.cdr import JointStateWriter, parse_float64_multiarray  # noqa: E402
+from ros_plumbing.cdr import JointStateWriter, parse_float64_multiarray  # noqa: E402
 
 finite = st.floats(allow_nan=False, allow_infinity=False, width=64)
 names = st.lists(st.text(alphabet="abcdefghijklmnopqrstuvwxyz_0123456789", min_size=1, max_size=12),
@@ -78,8 +78,8 @@ def test_float64_multiarray_writer_matches_rclpy_and_reads_back():
     from rclpy.serialization import deserialize_message
     from std_msgs.msg import Float64MultiArray
 
-    from pose_control.cdr import Float64MultiArrayWriter
-    from pose_control.messages import desired_codec
+    from ros_plumbing.cdr import Float64MultiArrayWriter
+    from ros_plumbing.messages import desired_codec
     codec = desired_codec(["x", "y"], ["m", "m"])
     w = Float64MultiArrayWriter(codec.layout, 2 + codec.size)
     assert w.usable, w.why_not
@@ -93,7 +93,7 @@ def test_joint_state_reader_reads_what_the_bridge_writes_and_refuses_the_rest():
     from rclpy.serialization import serialize_message
     from sensor_msgs.msg import JointState
 
-    from pose_control.cdr import JointStateReader, JointStateWriter
+    from ros_plumbing.cdr import JointStateReader, JointStateWriter
     names = ("q1", "q2")
     raw = JointStateWriter(names).fill(1_500_000_000_123, [0.1, 0.2], [-1.0, 2.0], [0.01, 0.02])
     stamp, pos, vel, eff = JointStateReader(names).read(raw)

@@ -1,4 +1,4 @@
-"""pose_control.rt.raise_other_threads, in a child process (it changes the whole process).
+"""ros_plumbing.rt.raise_other_threads, in a child process (it changes the whole process).
 
 The child starts a thread that makes itself SCHED_FIFO 20 and one that stays normal,
 raises the rest to FIFO 10, starts one more thread, and reports every thread's policy
@@ -13,7 +13,7 @@ ROOT = Path(__file__).resolve().parents[3]
 
 CHILD = r"""
 import json, os, threading
-from pose_control.rt import raise_other_threads, set_realtime_priority
+from ros_plumbing.rt import raise_other_threads, set_realtime_priority
 
 def sched():
     out = {}
@@ -47,7 +47,7 @@ print(json.dumps(result))
 
 def run_child(raise_to):
     env = dict(os.environ, RAISE_TO=str(raise_to),
-               PYTHONPATH=os.pathsep.join([str(ROOT / "src" / "pose_control")] + [os.environ.get("PYTHONPATH", "")]))
+               PYTHONPATH=os.pathsep.join([str(ROOT / "src" / "ros_plumbing")] + [os.environ.get("PYTHONPATH", "")]))
     out = subprocess.run([sys.executable, "-c", CHILD], env=env, capture_output=True, text=True, timeout=30)
     assert out.returncode == 0, out.stderr
     return json.loads(out.stdout.strip().splitlines()[-1])
@@ -77,8 +77,8 @@ def test_raise_other_threads_zero_leaves_everything_normal():
 
 
 def test_steal_percent_and_cpu_jiffies():
-    sys.path.insert(0, str(ROOT / "src" / "pose_control"))
-    from pose_control.rt import cpu_jiffies, steal_percent
+    sys.path.insert(0, str(ROOT / "src" / "ros_plumbing"))
+    from ros_plumbing.rt import cpu_jiffies, steal_percent
     assert steal_percent((10, 1000), (15, 1100)) == 5.0
     assert steal_percent((0, 0), (0, 0)) == 0.0            # no time passed: no division by zero
     a = cpu_jiffies()

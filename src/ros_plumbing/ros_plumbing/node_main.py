@@ -2,8 +2,8 @@
 
 ``run(node_class, args)`` is the body of each node's ``main()``: it initialises rclpy,
 builds the node inside ``try`` (a configuration error ends the process with exit
-code 2 and a message naming the parameter), spins it with the EventsExecutor (see
-ENVIRONMENT.md for the measurements) or a SingleThreadedExecutor where rclpy lacks
+code 2 and a message naming the parameter), spins it with the EventsExecutor (the only
+executor that closes a 4-hop loop inside 1 ms here: docs/PERFORMANCE.md, "Executors") or a SingleThreadedExecutor where rclpy lacks
 it, and turns SIGINT/SIGTERM into a clean stop: the node's ``on_shutdown()`` runs
 (the bridge sends zero output there), the node is destroyed, rclpy shut down, and
 the process exits 0.

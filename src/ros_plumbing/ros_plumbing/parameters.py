@@ -1,12 +1,14 @@
-"""Parameter declaration, robot loading, statistics and diagnostics shared by the nodes."""
+"""Parameter declaration shared by every node of the stack (one implementation).
+
+:func:`declare` declares a parameter with its description, range or choices and
+read-only flag, and returns its validated value; every error is a
+:class:`~ros_plumbing.node_main.NodeConfigError` that names the parameter, so a bad
+value stops the node at start-up with exit code 2 (node_main.run).
+"""
 from __future__ import annotations
 
 import math
-import time
-from collections import deque
 
-import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -20,19 +22,27 @@ MODES = ("realtime", "lockstep")
 
 
 def declare(node: Node, name: str, default, description: str, *, lo=None, hi=None,
-            choices: tuple | None = None, allow_nan: bool = False):
-    """Declare a scalar parameter with a description (a range for numbers, or a set of
-    choices for strings) and return its validated value; errors name the parameter."""
-    desc = ParameterDescriptor(description=description + (f" One of {list(choices)}." if choices else ""))
-    if isinstance(default, float) and lo is not None:
-        desc.floating_point_range = [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
-    elif isinstance(default, int) and not isinstance(default, bool) and lo is not None:
-        desc.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
+            choices: tuple | None = None, allow_nan: bool = False, read_only: bool = False):
+    """Declare a scalar parameter and return its validated value.
+
+    ``default`` is a value, or a ``Parameter.Type`` for a parameter without a default
+    (its value is then ``None`` unless it was set).  Numbers get a range (``lo``,
+    ``hi``) that rclpy enforces, strings a set of ``choices``; floats must be finite
+    (NaN allowed with ``allow_nan``).  Errors name the parameter."""
+    desc = ParameterDescriptor(description=description + (f" One of {list(choices)}." if choices else ""),
+                               read_only=read_only)
+    if choices:
+        desc.additional_constraints = "one of: " + ", ".join(choices)
+    if lo is not None:
+        if isinstance(default, float) or default == Parameter.Type.DOUBLE:
+            desc.floating_point_range = [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
+        elif (isinstance(default, int) and not isinstance(default, bool)) or default == Parameter.Type.INTEGER:
+            desc.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
     try:
         value = node.declare_parameter(name, default, desc).value
     except Exception as exc:      # rclpy raises on out-of-range or wrongly typed overrides
         raise NodeConfigError(f"parameter {name}: {exc}") from None
-    if choices is not None and value not in choices:
+    if choices is not None and value is not None and value not in choices:
         raise NodeConfigError(f"parameter {name}: {value!r} is not one of {list(choices)}")
     if isinstance(value, float) and not math.isfinite(value) and not (allow_nan and math.isnan(value)):
         raise NodeConfigError(f"parameter {name}: must be finite, got {value!r}")
@@ -87,66 +97,3 @@ def declare_mode(node: Node) -> tuple[str, bool]:
     except Exception as exc:
         raise NodeConfigError(f"parameter qos_reliable: {exc}") from None
     return mode, (mode == "lockstep") if rel is None else bool(rel)
-
-
-class Stats:
-    """Rolling window of a timing figure (µs), with percentiles for diagnostics."""
-
-    def __init__(self, window: int = 2000):
-        self.values = deque(maxlen=window)
-        self.count = 0
-
-    def add(self, v: float):
-        self.values.append(v)
-        self.count += 1
-
-    def summary(self) -> dict[str, float]:
-        if not self.values:
-            return {}
-        a = np.fromiter(self.values, dtype=float)
-        return {"p50": float(np.median(a)), "p99": float(np.percentile(a, 99)), "max": float(a.max())}
-
-
-class Throttle:
-    """At most one log per ``period`` seconds per key; counts what it suppressed."""
-
-    def __init__(self, period: float = 2.0):
-        self.period = period
-        self.last: dict[str, float] = {}
-        self.suppressed: dict[str, int] = {}
-
-    def __call__(self, key: str) -> bool:
-        now = time.monotonic()
-        if now - self.last.get(key, -1e9) >= self.period:
-            self.last[key] = now
-            return True
-        self.suppressed[key] = self.suppressed.get(key, 0) + 1
-        return False
-
-
-def status(name: str, hardware_id: str, level, message: str, values: dict) -> DiagnosticStatus:
-    """A DiagnosticStatus; ``level`` is one of OK, WARN, ERROR, STALE below."""
-    st = DiagnosticStatus(level=level, name=name, message=message, hardware_id=hardware_id)
-    st.values = [KeyValue(key=str(k), value=_fmt(v)) for k, v in values.items()]
-    return st
-
-
-def _fmt(v) -> str:
-    if isinstance(v, float):
-        return f"{v:.6g}"
-    if isinstance(v, dict):
-        return ", ".join(f"{k}={_fmt(x)}" for k, x in v.items())
-    return str(v)
-
-
-def diagnostics_msg(node: Node, statuses: list[DiagnosticStatus]) -> DiagnosticArray:
-    msg = DiagnosticArray()
-    msg.header.stamp = node.get_clock().now().to_msg()
-    msg.status = statuses
-    return msg
-
-
-OK = DiagnosticStatus.OK
-WARN = DiagnosticStatus.WARN
-ERROR = DiagnosticStatus.ERROR
-STALE = DiagnosticStatus.STALE

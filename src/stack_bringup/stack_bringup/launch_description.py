@@ -1,7 +1,7 @@
 """The launch description of the whole stack, shared by the robots' launch files.
 
 Only imported by ``ros2 launch`` (launch / launch_ros come with a full ROS 2 install;
-they are not on PyPI, see ENVIRONMENT.md).  Arguments: ``controller``, ``mode``
+they are not on PyPI).  Arguments: ``controller``, ``mode``
 (realtime | lockstep), ``backend`` (sim | hardware), ``can_interface``,
 ``can_channel``, ``params_file`` (a ros__parameters YAML for all nodes).
 """

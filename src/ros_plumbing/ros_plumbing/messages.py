@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from array import array
+from typing import NamedTuple
 
 import numpy as np
 from builtin_interfaces.msg import Time
@@ -55,7 +56,7 @@ class ArrayCodec:
 
     def serialized(self, stamp_ns: int, payload) -> bytes | Float64MultiArray:
         """The message as CDR bytes (``publisher.publish`` sends them as they are) or, where
-        the middleware's encoding is not the one :mod:`pose_control.cdr` writes, as an
+        the middleware's encoding is not the one :mod:`ros_plumbing.cdr` writes, as an
         object.  At 1 kHz on this project's machines the bytes cost about half."""
         w = self.__dict__.get("_writer")
         if w is None:
@@ -78,7 +79,7 @@ class ArrayCodec:
             try:
                 return self.decode(deserialize_message(raw, Float64MultiArray))
             except Exception as exc:  # noqa: BLE001 - anything malformed is a rejection
-                return None, None, f"not a Float64MultiArray: {exc}"
+                return None, None, Rejection("layout", f"not a Float64MultiArray: {exc}")
         data_offset, data = parsed
         return self._check(data_offset, data)
 
@@ -113,18 +114,42 @@ class ArrayCodec:
         return self._check(msg.layout.data_offset, arr)
 
     def _check(self, data_offset, arr) -> tuple[int | None, np.ndarray | None, str]:
-        if arr.shape[0] != STAMP_WORDS + self.size:
-            return None, None, f"wrong length {arr.shape[0]}, expected {STAMP_WORDS + self.size}"
-        if data_offset != STAMP_WORDS:
-            return None, None, f"layout.data_offset {data_offset}, expected {STAMP_WORDS}"
-        sec, nsec = arr[0], arr[1]
-        if not (math.isfinite(sec) and math.isfinite(nsec)) or sec < 0 or not (0 <= nsec < 1e9) \
-                or sec != int(sec) or nsec != int(nsec):
-            return None, None, f"invalid stamp words ({sec!r}, {nsec!r})"
+        why = check_words(data_offset, arr.shape[0], STAMP_WORDS + self.size)
+        if why is None:
+            why = check_stamp(arr[0], arr[1])
+        if why is not None:
+            return None, None, why
         payload = arr[STAMP_WORDS:].copy()          # writable: the compiled kernels want it so
         if not math.isfinite(float(payload @ payload)):
-            return None, None, "payload contains NaN or Inf"
-        return int(sec) * 1_000_000_000 + int(nsec), payload, ""
+            return None, None, Rejection("nonfinite", "payload contains NaN or Inf")
+        return int(arr[0]) * 1_000_000_000 + int(arr[1]), payload, ""
+
+
+class Rejection(NamedTuple):
+    """Why a stamped Float64MultiArray was refused: ``kind`` is the counter it is
+    counted under (length, layout, stamp, nonfinite), ``text`` the message to log."""
+    kind: str
+    text: str
+
+    def __str__(self) -> str:
+        return self.text
+
+
+def check_words(data_offset, count: int, expected: int) -> Rejection | None:
+    """The layout of a stamped array: ``expected`` words in all, payload after the stamp."""
+    if count != expected:
+        return Rejection("length", f"wrong length {count}, expected {expected}")
+    if data_offset != STAMP_WORDS:
+        return Rejection("layout", f"layout.data_offset {data_offset}, expected {STAMP_WORDS}")
+    return None
+
+
+def check_stamp(sec: float, nsec: float) -> Rejection | None:
+    """The stamp words (sec, nanosec) of a stamped array: whole, finite, in range."""
+    if not (math.isfinite(sec) and math.isfinite(nsec)) or sec < 0 or not (0 <= nsec < 1e9) \
+            or sec != int(sec) or nsec != int(nsec):
+        return Rejection("stamp", f"invalid stamp words ({sec!r}, {nsec!r})")
+    return None
 
 
 def effort_codec(joint_names, effort_units) -> ArrayCodec:
@@ -192,7 +217,7 @@ class JointStateInput:
     """Decodes ``joint_states`` received as bytes (a ``raw=True`` subscription).
 
     The bridge's messages (these names, in order, n values each) are read in place
-    (:class:`pose_control.cdr.JointStateReader`); anything else is deserialized and
+    (:class:`ros_plumbing.cdr.JointStateReader`); anything else is deserialized and
     checked by :func:`check_joint_state`.  ``read(raw)`` -> (stamp_ns, q, q_dot, "") or
     (None, None, None, reason)."""
 

@@ -1,6 +1,6 @@
 """Start the whole stack as separate processes, record a run, stop it, write the report.
 
-    python -m pose_control.bringup --robot fivebar --controller computed_torque \\
+    python -m stack_bringup.bringup --robot fivebar --controller computed_torque \\
         --mode lockstep --duration 19 --out results/fivebar-computed_torque
 
 starts ``hw_bridge`` (``--backend sim``: the emulated DAQ, amplifiers and robot; or
@@ -15,7 +15,7 @@ included, and ``cpu_percent_running`` from the first recorded sample to the stop
 the recorder's - this process's - too), ``summary.md`` and the plots.
 
 This is what ``ros2 launch fivebar_control sim.launch.py`` does for users with a full
-ROS 2 install (``ros2 launch`` is not installable from PyPI, ENVIRONMENT.md).
+ROS 2 install (``launch`` and ``launch_ros`` are not installable from PyPI).
 """
 from __future__ import annotations
 
@@ -36,7 +36,7 @@ from robot_models.controllers import CONTROLLER_ORDER, check_controller_name
 from robot_models.description import load_description
 from robot_models.report import metrics, write_metrics, write_plots, write_summary
 
-from .node_main import make_executor
+from ros_plumbing.node_main import make_executor
 from .recorder import Recorder
 
 NODES = {
@@ -232,7 +232,7 @@ def run_stack(robot: str, controller: str, mode: str, duration: float, out: str,
            "exit_codes": codes, "cpu_percent": {k: round(v, 1) for k, v in stack.cpu.items()},
            "cpu_percent_running": {k: round(v, 1) for k, v in stack.cpu_window.items()},
            "diagnostics": diag}
-    doc_extra = {"source": "pose_control.bringup (ROS 2 stack)", "ros": ros}
+    doc_extra = {"source": "stack_bringup.bringup (ROS 2 stack)", "ros": ros}
     if status != "ok":
         doc_extra["error"] = why
         doc_extra["logs"] = {n: stack.tail(n) for n in stack.procs}

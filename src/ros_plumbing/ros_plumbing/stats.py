@@ -1,0 +1,40 @@
+"""Rolling timing statistics (ROS-free): the one implementation every node uses.
+
+``RollingStats.add`` is a store into an ``array('d')`` ring (cheap enough for a 1 kHz
+loop to call a few times per sample); the percentiles are computed only when
+:meth:`RollingStats.summary` is called, e.g. for /diagnostics.
+"""
+from __future__ import annotations
+
+from array import array
+
+import numpy as np
+
+
+class RollingStats:
+    """Recent values (a ring of ``size``) for percentiles, plus the all-time maximum."""
+
+    def __init__(self, size: int = 2000):
+        self.size = int(size)
+        self.buf = array("d", bytes(8 * self.size))
+        self.count = 0
+        self.max_all = 0.0
+
+    def add(self, x: float) -> None:
+        self.buf[self.count % self.size] = x
+        self.count += 1
+        if x > self.max_all:
+            self.max_all = x
+
+    def values(self) -> np.ndarray:
+        """The values in the ring (at most ``size``, not in arrival order once it wrapped)."""
+        return np.frombuffer(self.buf, dtype=float)[:min(self.count, self.size)].copy()
+
+    def summary(self) -> dict:
+        """p50, p99 and max of the ring, the all-time max and the count (zeros when empty)."""
+        v = self.values()
+        if v.size == 0:
+            return {"p50": 0.0, "p99": 0.0, "max": 0.0, "max_all": 0.0, "count": 0}
+        p50, p99 = np.percentile(v, [50, 99])
+        return {"p50": float(p50), "p99": float(p99),
+                "max": float(v.max()), "max_all": float(self.max_all), "count": int(self.count)}

@@ -1,0 +1,23 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>stack_bringup</name>
+  <version>0.1.0</version>
+  <description>Bringup of the pose-space control stack: starts the bridge and the pose_control nodes as separate processes, records the run and writes the report; the launch description and the per-robot entry points that the robot packages use.</description>
+  <maintainer email="maintainers@parallel-robots.example.org">Pose-control maintainers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>robot_models</exec_depend>
+  <exec_depend>ros_plumbing</exec_depend>
+  <exec_depend>pose_control</exec_depend>
+  <exec_depend>hw_bridge</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>
