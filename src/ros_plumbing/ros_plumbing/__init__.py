@@ -9,6 +9,7 @@
 * ``messages``    - the Float64MultiArray layouts and JointState helpers, input checks
 * ``cdr``         - reading and writing the 1 kHz messages as CDR bytes
 * ``rt``          - SCHED_FIFO scheduling of threads and processes (ROS-free)
+* ``bridge_state``- the layout of the bridge's ``bridge_state`` topic (encode / decode)
 
 Depends only on rclpy, the message packages and ``robot_models``.
 """
