@@ -61,6 +61,9 @@ MAX_INTERPOLATED_GAP = 50
 REJECT_REASONS = ("length", "nonfinite", "layout", "stamp", "stale", "future", "duplicate", "not_running")
 
 
+APPLYING_WINDOW = 5    # samples: the loop is "closed" while one of the last 5 commands was applied
+
+
 class BridgeConfigError(ValueError):
     """An invalid bridge setting; the message names it."""
 
@@ -242,6 +245,7 @@ class BridgeCore:
         self._last_hb = -math.inf
         self._hb_counter = 0
         self._consecutive_missing = 0
+        self._epoch = 0                            # counts the enables (link_state)
         self._inflight: dict[int, tuple[list, list]] = {}   # sample -> (frames, codes applied)
         # feedback and command paths: robot_models.signal_chain's arithmetic on Python
         # numbers (hw_bridge.scalar_chain: cheaper than numpy calls at a few axes)
@@ -442,6 +446,20 @@ class BridgeCore:
                 self._set_state(ESTOP, "estop: zero output latched until enable", level=logging.WARNING)
             return True, "e-stop latched: zero output until enable"
 
+    def link_state(self) -> dict:
+        """What the other nodes need to know (ros_plumbing.bridge_state): the state, the
+        sample, the stamp from which commands are accepted, the last applied command's
+        stamp, whether the loop is closed (a command of one of the last
+        ``APPLYING_WINDOW`` samples was applied while enabled) and the enable epoch."""
+        with self._lock:
+            k = self._k
+            applied = self._last_cmd_stamp
+            applying = (self.state == ENABLED and applied is not None
+                        and applied >= self._stamp(k - APPLYING_WINDOW))
+            return {"state": STATE_NAMES[self.state], "reason": self.reason, "sample": k,
+                    "accept_from_ns": self._stamp(self._accept_from_k), "applied_ns": -1 if applied is None else applied,
+                    "applying": applying, "commands_applied": self.c["commands_applied"], "epoch": self._epoch}
+
     @property
     def state_name(self) -> str:
         return STATE_NAMES[self.state]
@@ -552,6 +570,7 @@ class BridgeCore:
         self._last_cmd_mono = None
         self._enable_mono = self._clock()
         self._enable_k = max(self._k, 0)
+        self._epoch += 1
         self._accept_from_k = max(self._k, 0) if before_sync else self._k + 1
         self._consecutive_missing = 0
         self._set_state(ENABLED, "enabled")

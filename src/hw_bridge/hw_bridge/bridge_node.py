@@ -42,6 +42,7 @@ from std_srvs.srv import Trigger
 from robot_models.base import ConfigError
 from robot_models.description import load_description
 from robot_models.signal_chain import SignalChain
+from ros_plumbing import bridge_state
 from ros_plumbing.cdr import JointStateWriter, locate_float64_multiarray
 from ros_plumbing.messages import STAMP_WORDS, Rejection, check_stamp, check_words, effort_codec, joint_state
 from ros_plumbing.node_main import NodeConfigError, run, stream_qos
@@ -296,12 +297,18 @@ class BridgeNode(Node):
         # log call costs 0.25 ms (16 ms the first time), too much inside the 1 kHz loop
         self._events = collections.deque(maxlen=200)
         self._event_timer = self.create_timer(0.1, self._log_events)
+        # bridge_state: published at once on a change of state (from the thread that
+        # changed it: the EventsExecutor has no guard conditions), within 20 ms when the
+        # loop closes or opens without a change of state, else at 10 Hz
+        self._state_pub = self.create_publisher(DiagnosticStatus, bridge_state.TOPIC, bridge_state.qos())
+        self._state_last = (None, 0.0)
+        self._state_timer = self.create_timer(0.02, self._publish_link_state)
         self.get_logger().info(
             f"{robot} ({n} axes) via {self.hardware_id}, {mode}, {'CAN FD' if fd else 'classic CAN'} layout, "
             f"QoS {'reliable' if self.reliable else 'best effort'}, auto_enable {auto_enable}")
         stamp0 = 0 if self.lockstep else self.get_clock().now().nanoseconds
         self.core = BridgeCore(cfg, bus, on_sample=self._publish_sample, stamp0_ns=stamp0,
-                               on_event=lambda level, text: self._events.append((level, text)))
+                               on_event=self._on_core_event)
         # executor_priority for every thread of this process, when the process is the
         # bridge's (main(); not a test's): after the DDS threads exist and before the loop
         # thread starts, so that no thread of this process that may hold the GIL runs with
@@ -412,6 +419,26 @@ class BridgeNode(Node):
         response.success, response.message = self.core.estop()
         self.get_logger().warning(f"estop: {response.message}")
         return response
+
+    def _on_core_event(self, level, text) -> None:
+        """From the loop thread (or a service): queue the log line, publish the state now
+        (a state change is rare: its 0.1 ms here cost nothing on the 1 kHz path)."""
+        self._events.append((level, text))
+        try:
+            self._publish_link_state()
+        except Exception:  # noqa: BLE001 - e.g. the context shutting down under the loop thread
+            pass
+
+    def _publish_link_state(self) -> None:
+        if self.core is None or not rclpy.ok():
+            return
+        s = bridge_state.BridgeState(**self.core.link_state())
+        now = self.get_clock().now().nanoseconds * 1e-9
+        key = (s.state, s.reason, s.applying, s.epoch)
+        if key == self._state_last[0] and now - self._state_last[1] < 0.1:
+            return
+        self._state_last = (key, now)
+        self._state_pub.publish(bridge_state.encode(s, self.get_fully_qualified_name(), self.hardware_id))
 
     def _log_events(self):
         log = self.get_logger()

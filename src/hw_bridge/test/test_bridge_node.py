@@ -16,6 +16,7 @@ from std_msgs.msg import Float64MultiArray  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
 import can  # noqa: E402
+from ros_plumbing import bridge_state  # noqa: E402
 from ros_plumbing.messages import effort_codec, stamp_to_ns  # noqa: E402
 from ros_plumbing.node_main import NodeConfigError, make_executor, stream_qos  # noqa: E402
 from robot_models.signal_chain import EncoderDecoder, VelocityEstimator  # noqa: E402
@@ -93,6 +94,9 @@ class Controller(Node):
         self.create_subscription(JointState, "joint_states", self._on_js, stream_qos(reliable))
         self.diag = []
         self.create_subscription(DiagnosticArray, "/diagnostics", self.diag.append, 10)
+        self.link = []                   # bridge_state as received (decoded)
+        self.create_subscription(DiagnosticStatus, bridge_state.TOPIC,
+                                 lambda m: self.link.append(bridge_state.decode(m)[0]), bridge_state.qos())
 
     def _on_js(self, msg):
         self.received.append(msg)
@@ -231,8 +235,18 @@ def test_hardware_backend_against_an_emulated_daq_on_a_virtual_bus(fivebar, chan
         assert node.core.state_name == "disabled"              # hardware: no auto-enable
         assert wait_for(lambda: len(ctl.received) > 20, 30)
         assert node.core.snapshot()["counters"]["commands_applied"] == 0 and not dev.effort.any()
+        # bridge_state: the other nodes see a disabled bridge that applies nothing
+        assert wait_for(lambda: ctl.link and ctl.link[-1].state == "disabled", 10)
+        assert not ctl.link[-1].closed and ctl.link[-1].epoch == 0 and ctl.link[-1].applied_ns == -1
         assert ctl.call(f"{ns}/enable").success
         assert wait_for(lambda: dev.effort.any(), 10)
+        # ... then, within 20 ms of the first applied command, a closed loop in a new epoch
+        assert wait_for(lambda: ctl.link[-1].closed, 10)
+        s = ctl.link[-1]
+        assert s.epoch == 1 and s.applied_ns >= s.accept_from_ns and s.commands_applied > 0
+        # the controller stops: the loop opens (timeout), and the topic says so
+        ctl.effort_of = lambda stamp, msg: None
+        assert wait_for(lambda: ctl.link[-1].state == "timeout" and not ctl.link[-1].closed, 10)
         drain(sniffer)
     finally:
         spin.close()                                           # on_shutdown: zero output and disable
