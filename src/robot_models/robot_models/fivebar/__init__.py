@@ -1,0 +1,17 @@
+"""Planar five-bar (RRRRR) parallel robot, thesis chapter 4 and appendix C.1.
+
+What is where:
+
+* :mod:`.parameters` - :class:`FiveBarParams`, Tables 4.1 and 4.2;
+* :mod:`.kinematics` - geometry, working and assembly modes, singularities (the
+  derivation notes), the kernel status codes and the direct/inverse kinematics kernels;
+* :mod:`.dynamics` - M and C of the non-minimal model (4.38), the joint-space plant
+  (4.45 with friction) and the regressor of the linear parametrization (4.6.5);
+* :mod:`.kernels` - the state kernels of the layout contract (every term of a sample
+  written into the state buffer, :mod:`robot_models.layout`);
+* :mod:`.model` - :class:`FiveBar`, the robot-model interface.
+"""
+from .model import FiveBar
+from .parameters import FiveBarParams
+
+__all__ = ["FiveBar", "FiveBarParams"]
