@@ -31,7 +31,7 @@ import time
 
 import numpy as np
 
-from robot_models import hexapod as hx
+from robot_models.hexapod.kinematics import _dk_solve
 from robot_models.controllers import ComputedTorque, Reference, make_controller
 from robot_models.description import load_description
 from robot_models.simulation import run_closed_loop
@@ -67,12 +67,12 @@ def main(argv=None) -> int:
     aux = model.kernel_params()
     guess = model.home_phi
     phi = np.empty(3)
-    hx._dk_solve(samples[0][0], aux, guess, phi)          # compile / warm
+    _dk_solve(samples[0][0], aux, guess, phi)          # compile / warm
     guess = phi.copy()
     ns, iters = [], []
     for q, _, _ in samples:
         a = time.perf_counter_ns()
-        code, it, _ = hx._dk_solve(q, aux, guess, phi)
+        code, it, _ = _dk_solve(q, aux, guess, phi)
         ns.append(time.perf_counter_ns() - a)
         if code != 0:
             raise SystemExit(f"direct kinematics failed: {model.reason_for(code)}")

@@ -147,3 +147,46 @@ def solve_small(A, b):
             acc -= M[i, j] * x[j]
         x[i] = acc / M[i, i]
     return True, x
+
+
+@njit(cache=True)
+def inverse_small(A):
+    """Gauss-Jordan inverse with partial pivoting: (ok, A^{-1}).
+
+    ok is False when a pivot is below 1e-14 times the largest entry.  Meant for n <= 9
+    inside compiled kernels."""
+    n = A.shape[0]
+    M = A.copy()
+    X = np.eye(n)
+    scale = 0.0
+    for i in range(n):
+        for j in range(n):
+            scale = max(scale, abs(M[i, j]))
+    if not (scale > 0.0):
+        return False, X
+    for col in range(n):
+        piv = col
+        best = abs(M[col, col])
+        for r in range(col + 1, n):
+            if abs(M[r, col]) > best:
+                best = abs(M[r, col])
+                piv = r
+        if not (best > 1e-14 * scale):
+            return False, X
+        if piv != col:
+            for j in range(n):
+                M[col, j], M[piv, j] = M[piv, j], M[col, j]
+                X[col, j], X[piv, j] = X[piv, j], X[col, j]
+        inv = 1.0 / M[col, col]
+        for j in range(n):
+            M[col, j] *= inv
+            X[col, j] *= inv
+        for r in range(n):
+            if r != col:
+                f = M[r, col]
+                if f != 0.0:
+                    for j in range(n):
+                        M[r, j] -= f * M[col, j]
+                        X[r, j] -= f * X[col, j]
+    return True, X
+

@@ -34,9 +34,29 @@ def test_M_symmetric_positive_definite_and_Ms_is_the_projection():
         np.testing.assert_allclose(st.Cs, Cs, rtol=1e-12, atol=1e-15)
 
 
+def kinetic_energy_links(model, rho, rho_dot) -> float:
+    """Kinetic energy summed link by link from CoM velocities (4.23-4.26).
+
+    Independent of M(rho), so 1/2 rho_d^T M rho_d can be checked against it.
+    """
+    p = model.params
+    q1, q2, b1, b2 = rho
+    qd1, qd2, bd1, bd2 = rho_dot
+
+    def link(m, inertia, base_vel, lc, ang, angd):
+        v = base_vel + lc * angd * np.array([-np.sin(ang), np.cos(ang)])
+        return 0.5 * m * v @ v + 0.5 * inertia * angd ** 2
+
+    zero = np.zeros(2)
+    vb1 = p.l1 * qd1 * np.array([-np.sin(q1), np.cos(q1)])
+    vb2 = p.l3 * qd2 * np.array([-np.sin(q2), np.cos(q2)])
+    return float(link(p.m1, p.I1, zero, p.lc1, q1, qd1) + link(p.m2, p.I2, vb1, p.lc2, q1 + b1, qd1 + bd1)
+                 + link(p.m3, p.I3, zero, p.lc3, q2, qd2) + link(p.m4, p.I4, vb2, p.lc4, q2 + b2, qd2 + bd2))
+
+
 def test_kinetic_energy_matches_link_by_link_computation():
     for st in configs():
-        ke_links = M.kinetic_energy_links(st.rho, st.rho_dot)
+        ke_links = kinetic_energy_links(M, st.rho, st.rho_dot)
         assert ke_links > 0
         np.testing.assert_allclose(0.5 * st.rho_dot @ M.M(st.rho) @ st.rho_dot, ke_links, rtol=1e-12)
         np.testing.assert_allclose(0.5 * st.chi_dot @ st.Ms @ st.chi_dot, ke_links, rtol=1e-12)

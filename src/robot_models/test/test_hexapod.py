@@ -4,19 +4,29 @@ the structure of the dynamic model, energy conservation of the plant, exact-mode
 computed torque, and clear failures on bad input."""
 from __future__ import annotations
 
+import importlib.util
 import itertools
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from robot_models import hexapod as hx
-from robot_models.base import ModelInputError
+from robot_models.base import BAD_INPUT, ModelInputError
 from robot_models.controllers import ComputedTorque, Reference, make_controller
 from robot_models.base import ConfigError
 from robot_models.description import load_description
+from robot_models.hexapod import Hexapod, HexapodParams
+from robot_models.hexapod import kinematics as hk
+from robot_models.hexapod.kernels import _fill
+from robot_models.hexapod.parameters import I_GUESS
 from robot_models.simulation import Plant, run_closed_loop
 from robot_models.trajectories import TrajectoryError, make_trajectory
+
+# the test-only reference implementations (pytest imports test modules by path)
+_spec = importlib.util.spec_from_file_location("hexapod_reference", Path(__file__).with_name("hexapod_reference.py"))
+ref = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(ref)
 
 SQ3 = math.sqrt(3.0)
 
@@ -101,15 +111,15 @@ def test_base_frame_conventions(model):
     assert abs(T[1][0] - T[3][0]) < 1e-12
     for (i, k) in ((1, 3), (2, 1), (3, 2)):
         d = (T[i] - T[k]) / np.linalg.norm(T[i] - T[k])
-        np.testing.assert_allclose(hx._XR[i - 1], d, atol=1e-12)
-        np.testing.assert_allclose(-model.params.L_B / (2 * SQ3) * hx._YR[i - 1], (T[i] + T[k]) / 2, atol=1e-12)
+        np.testing.assert_allclose(hk._XR[i - 1], d, atol=1e-12)
+        np.testing.assert_allclose(-model.params.L_B / (2 * SQ3) * hk._YR[i - 1], (T[i] + T[k]) / 2, atol=1e-12)
 
 
 # --------------------------------------------------------------- round trips
 def test_ik_then_fk_round_trip_over_the_workspace(model, z0):
     """Over a grid wider than the rail travel (so the model without rail limits)."""
     limited = model
-    model = hx.Hexapod(model.params)
+    model = Hexapod(model.params)
     worst_p = worst_o = 0.0
     n_ok = n_limited = 0
     for chi in workspace_grid(z0):
@@ -163,7 +173,7 @@ def test_direct_kinematics_warm_start_and_branch(model, z0):
     model.reset_warm_start()
     st = model.state_from_joints(q, np.zeros(6))
     assert st.ok
-    np.testing.assert_allclose(model._aux[hx.I_GUESS:hx.I_GUESS + 3], st.rho[6:], atol=0)
+    np.testing.assert_allclose(model._aux[I_GUESS:I_GUESS + 3], st.rho[6:], atol=0)
 
 
 # ------------------------------------------------------------- constraints
@@ -276,15 +286,15 @@ def test_analytic_jacobian_against_fd_of_direct_kinematics_and_the_thesis_route(
         Jfd = fd(lambda q: model.forward_kinematics(q, guess=guess).chi, ik.q)
         np.testing.assert_allclose(JA, Jfd, atol=2e-9 * np.abs(JA).max())
         # eqs. 5.60-5.63 with the appendix-B.1 Jacobians J_i, J_x, J_y, J_z and R (5.44)
-        np.testing.assert_allclose(model.analytic_jacobian_thesis(ik.rho), JA, atol=1e-12 * np.abs(JA).max())
+        np.testing.assert_allclose(ref.analytic_jacobian_thesis(model, ik.rho), JA, atol=1e-12 * np.abs(JA).max())
 
 
 def test_point_and_frame_jacobians_against_fd(model, z0):
     rho = model.inverse_kinematics(sample_poses(z0, 1, seed=4)[0]).rho
     P = lambda r: model._legs(r)[0]
-    for i, J in enumerate(model.point_jacobians(rho)):
+    for i, J in enumerate(ref.point_jacobians(model, rho)):
         np.testing.assert_allclose(J, fd(lambda r: P(r)[i], rho), atol=1e-9)
-    Jx, Jy, Jz = model.frame_jacobians(rho)
+    Jx, Jy, Jz = ref.frame_jacobians(model, rho)
     for k, J in enumerate((Jx, Jy, Jz)):
         np.testing.assert_allclose(J, fd(lambda r: model.rotation(r)[:, k], rho), atol=1e-8)
 
@@ -294,7 +304,7 @@ def test_geometric_jacobian_gives_the_twist(model, z0):
     chi = sample_poses(z0, 1, seed=6)[0]
     ik = model.inverse_kinematics(chi)
     qd = np.array([0.01, -0.02, 0.015, 0.005, -0.01, 0.02])
-    J = model.geometric_jacobian_rho(ik.rho) @ model.R(ik.rho)
+    J = ref.geometric_jacobian_rho(model, ik.rho) @ model.R(ik.rho)
     tw = J @ qd
     h = 1e-6
     fp = model.forward_kinematics(ik.q + h * qd, guess=ik.rho[6:])
@@ -318,7 +328,7 @@ def test_representation_jacobian_T_psi(model):
                    [-math.sin(lam), math.cos(lam), 0],
                    [math.cos(lam) / math.cos(mu), math.sin(lam) / math.cos(mu), 0]])
     np.testing.assert_allclose(Ti @ T, np.eye(3), atol=1e-14)
-    np.testing.assert_allclose(hx._rot_zyx(*psi), rot_zyx(*psi), atol=1e-15)
+    np.testing.assert_allclose(hk._rot_zyx(*psi), rot_zyx(*psi), atol=1e-15)
 
 
 def test_S_against_fd_of_inverse_kinematics_and_null_space(model, z0):
@@ -398,7 +408,7 @@ def test_Ms_dot_minus_2Cs_is_skew_symmetric(model, z0, rotor):
 def no_rotor(model):
     """The robot without the (dominant, diagonal) reflected rotor inertia: the coupled
     platform and leg terms then carry the whole model."""
-    return hx.Hexapod(hx.HexapodParams(**{**model.params.as_dict(), "rotor_inertia": 0.0}))
+    return Hexapod(HexapodParams(**{**model.params.as_dict(), "rotor_inertia": 0.0}))
 
 
 def test_Cs_is_the_coriolis_vector_of_the_reduced_lagrangian(model, z0):
@@ -418,9 +428,9 @@ def test_Cs_is_the_coriolis_vector_of_the_reduced_lagrangian(model, z0):
 def body_kinetic_energy(model, chi, chid, h=1e-6):
     """Sum over bodies of 1/2 m |v|^2 + 1/2 w^T I w, v and w by differencing the body
     poses of model.body_frames along the motion (independent of every Jacobian)."""
-    bp = model.body_frames(model.inverse_kinematics(chi + h * chid).rho)
-    bm = model.body_frames(model.inverse_kinematics(chi - h * chid).rho)
-    b0 = model.body_frames(model.inverse_kinematics(chi).rho)
+    bp = ref.body_frames(model, model.inverse_kinematics(chi + h * chid).rho)
+    bm = ref.body_frames(model, model.inverse_kinematics(chi - h * chid).rho)
+    b0 = ref.body_frames(model, model.inverse_kinematics(chi).rho)
     ke = 0.0
     for p, m_, c in zip(bp, bm, b0):
         v = (p["com"] - m_["com"]) / (2 * h)
@@ -448,7 +458,7 @@ def test_gravity_is_the_gradient_of_the_potential(model, z0):
         V = lambda c: model.potential_energy_rho(model.inverse_kinematics(c).rho)
         np.testing.assert_allclose(st.gs, fd(V, chi), atol=1e-7 * np.abs(st.gs).max())
         # and body by body: V = sum m g z_com
-        vb = sum(b["mass"] * b["com"][2] for b in model.body_frames(st.rho)) * model.params.gravity
+        vb = sum(b["mass"] * b["com"][2] for b in ref.body_frames(model, st.rho)) * model.params.gravity
         assert model.potential_energy(st.q) == pytest.approx(vb, rel=1e-12)
 
 
@@ -474,7 +484,7 @@ def test_rotor_inertia_is_reflected_through_the_lead_screw(model):
     assert p.rail_mass == pytest.approx(p.carriage_mass + p.ucross_mass + p.rotor_inertia * (200 * math.pi) ** 2)
     rho = np.concatenate([model.home(), model.home_phi])
     M = model.M(rho)
-    M0 = hx.Hexapod(hx.HexapodParams(**{**p.as_dict(), "rotor_inertia": 0.0})).M(rho)
+    M0 = Hexapod(HexapodParams(**{**p.as_dict(), "rotor_inertia": 0.0})).M(rho)
     np.testing.assert_allclose(M - M0, np.diag([p.rotor_inertia * p.transmission ** 2] * 6 + [0] * 3), atol=1e-12)
 
 
@@ -485,7 +495,7 @@ def energy(model, q, qd):
 
 def test_energy_conserved_free_motion_no_gravity(free):
     """tau = 0, no friction, no gravity: the kinetic energy stays constant over 2 s."""
-    m = hx.Hexapod(hx.HexapodParams(**{**free.params.as_dict(), "gravity": 0.0}))
+    m = Hexapod(HexapodParams(**{**free.params.as_dict(), "gravity": 0.0}))
     st = m.state_from_pose(m.forward_kinematics(m.home()).chi, np.array([0.01, -0.008, 0.004, 0.03, -0.02, 0.04]))
     plant = Plant(m, st.q, st.qd, coulomb_smoothing=0.0, substeps=2)
     e0 = m.kinetic_energy(plant.q, plant.qd)
@@ -606,7 +616,7 @@ def test_unreachable_poses_fail_clearly(model, z0):
         assert not st.ok and "unreachable" in st.reason
         assert np.all(np.isfinite(st.buf))
     # without rail limits the third pose is reachable: the limit check is what refused it
-    assert hx.Hexapod(model.params).inverse_kinematics(cases["rail travel"]).success
+    assert Hexapod(model.params).inverse_kinematics(cases["rail travel"]).success
 
 
 def test_euler_mu_near_90_degrees(model, z0):
@@ -622,9 +632,9 @@ def test_euler_mu_near_90_degrees(model, z0):
     # the singular case itself, on a configuration built with mu = 90 deg
     rho = np.concatenate([model.home(), model.home_phi])
     buf = np.empty(model.layout[-1])
-    code = hx._fill(rho[:6].copy(), rho[6:].copy(), np.array([0, 0, z0, 0, math.pi / 2, 0]), np.empty(0),
+    code = _fill(rho[:6].copy(), rho[6:].copy(), np.array([0, 0, z0, 0, math.pi / 2, 0]), np.empty(0),
                     np.zeros(6), model._aux, buf)
-    assert code == hx.SINGULAR and "singular" in model.reason_for(code, buf)
+    assert code == hk.SINGULAR and "singular" in model.reason_for(code, buf)
     marg = dict(zip(model.margin_names, buf[model.layout[13]:model.layout[14]]))
     assert marg["cos_mu"] < 1e-15 and marg["inv_cond_JA"] < 1e-7     # T_psi singular -> J_A^{-1} singular
     assert np.all(np.isfinite(buf))
@@ -640,11 +650,11 @@ def test_direct_kinematics_failures_are_reported(model):
     assert not st.ok and "converge" in st.reason
     code, qdd = model.accel_kernel(np.array([0.2, 0.2, 0.2, 0.2, 0.2, 0.8]), np.zeros(6), np.zeros(6),
                                    model.sim_params(0.0))
-    assert code == hx.NO_ASSEMBLY and np.all(qdd == 0)
+    assert code == hk.NO_ASSEMBLY and np.all(qdd == 0)
     with pytest.raises(ModelInputError, match="leg triangle"):
         model.joint_acceleration([0.2, 0.2, 0.2, 0.2, 0.2, 0.8], np.zeros(6), np.zeros(6))
     # an iteration cap that is too small is reported, not hidden
-    tight = hx.Hexapod(model.params, dk_max_iterations=1)
+    tight = Hexapod(model.params, dk_max_iterations=1)
     r = tight.forward_kinematics([0.3, 0.3, 0.1, 0.1, 0.1, 0.1])
     assert not r.success and "converge" in r.reason
 
@@ -652,7 +662,7 @@ def test_direct_kinematics_failures_are_reported(model):
 def test_near_singular_jacobian_is_reported_not_nan(model, z0):
     # legs nearly vertical at the top of the workspace: serial singularity, qbar -> 0
     # (beyond the rail limits of the description, so on the model without them)
-    model = hx.Hexapod(model.params)
+    model = Hexapod(model.params)
     L, H = model.params.L, model.params.H_PQ
     chi = np.array([0, 0, L + H - 1e-12, 0, 0, 0])
     st = model.state_from_pose(chi, np.zeros(6))
@@ -693,7 +703,7 @@ def test_nan_input_raises_naming_the_argument(model):
     with pytest.raises(ModelInputError, match="q"):
         model.forward_kinematics([0.1] * 5)
     code, qdd = model.accel_kernel(bad, np.zeros(6), np.zeros(6), model.sim_params(0.0))
-    assert code == hx.BAD_INPUT and np.all(np.isfinite(qdd))
+    assert code == BAD_INPUT and np.all(np.isfinite(qdd))
 
 
 def test_regressor_reproduces_the_model_for_any_parameters(model):

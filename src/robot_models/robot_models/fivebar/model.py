@@ -275,23 +275,3 @@ class FiveBar(RobotModel):
         M, C = _MC(state.rho, state.rho_dot, theta[:6])
         Ms, Cs, gs = project(state.S, state.S_dot, M, C, np.zeros(4))
         return Ms, Cs, gs
-
-    # ------------------------------------------------------------ energy
-    def kinetic_energy_links(self, rho, rho_dot) -> float:
-        """Kinetic energy summed link by link from CoM velocities (4.23-4.26).
-
-        Independent of M(rho): it is the oracle the tests compare 1/2 rho_d^T M rho_d to.
-        """
-        p = self.params
-        q1, q2, b1, b2 = as_vector(rho, 4, "rho")
-        qd1, qd2, bd1, bd2 = as_vector(rho_dot, 4, "rho_dot")
-
-        def link(m, inertia, base_vel, lc, ang, angd):
-            v = base_vel + lc * angd * np.array([-np.sin(ang), np.cos(ang)])
-            return 0.5 * m * v @ v + 0.5 * inertia * angd ** 2
-
-        zero = np.zeros(2)
-        vb1 = p.l1 * qd1 * np.array([-np.sin(q1), np.cos(q1)])
-        vb2 = p.l3 * qd2 * np.array([-np.sin(q2), np.cos(q2)])
-        return float(link(p.m1, p.I1, zero, p.lc1, q1, qd1) + link(p.m2, p.I2, vb1, p.lc2, q1 + b1, qd1 + bd1)
-                     + link(p.m3, p.I3, zero, p.lc3, q2, qd2) + link(p.m4, p.I4, vb2, p.lc4, q2 + b2, qd2 + bd2))
