@@ -43,7 +43,6 @@ def _MC(rho, rho_dot, th):
     return M, C
 
 
-
 @njit(cache=True)
 def _joint_accel(q, qd, tau, aux):
     """Forward dynamics of the joint-space model (4.45 with friction).

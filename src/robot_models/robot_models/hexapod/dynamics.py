@@ -242,7 +242,6 @@ def _dynamics(rhod, P, N, T, sc, JP, Pd, JPd, rs, p):
     return M, C, g
 
 
-
 #: aux entries the dynamics are linear in (with the CoM offsets, geometry and gravity fixed)
 LIN_PARAMS = np.array([I_MP, I_IPT, I_IPA, I_ML, I_ILT, I_ILA, I_MC, I_IU], dtype=np.int64)
 N_THETA = 8 + 12
