@@ -31,9 +31,9 @@ import time
 
 import numpy as np
 
-from robot_models.hexapod.kinematics import _dk_solve
-from robot_models.controllers import ComputedTorque, Reference, make_controller
+from robot_models.control import ComputedTorque, Reference, make_controller
 from robot_models.description import load_description
+from robot_models.hexapod.kinematics import _dk_solve
 from robot_models.simulation import run_closed_loop
 from robot_models.trajectories import make_trajectory
 

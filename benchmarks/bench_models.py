@@ -23,7 +23,7 @@ import time
 
 import numpy as np
 
-from robot_models.controllers import CONTROLLER_ORDER, Reference
+from robot_models.control import CONTROLLER_ORDER, Reference
 from robot_models.description import load_description
 from robot_models.simulate import build_run
 from robot_models.simulation import run_closed_loop

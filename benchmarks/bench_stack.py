@@ -26,7 +26,7 @@ import tempfile
 from pose_control.bringup import run_stack
 from pose_control.rt import cpu_jiffies, steal_percent
 from robot_models.description import load_description
-from robot_models.report import metrics
+from robot_models.reports import metrics
 from robot_models.simulate import build_run
 from robot_models.simulation import run_closed_loop
 

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from robot_models.description import load_description
-from robot_models.report import metrics
+from robot_models.reports import metrics
 from robot_models.simulate import build_run
 from robot_models.simulation import run_closed_loop
 

@@ -10,7 +10,7 @@
   are zeroed - each counted;
 * the feedback path: encoder counts (minus the calibration offset, across the 2^24
   wrap) -> joint position -> filtered-difference velocity, with the arithmetic of
-  :mod:`robot_models.signal_chain`;
+  :mod:`robot_models.simulation.signal_chain`;
 * the loop, on its own thread: ``realtime`` against absolute deadlines, or
   ``lockstep`` paced by the arrival of the command of each sample;
 * statistics for diagnostics (loop period and work percentiles, command age,
@@ -35,7 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from robot_models.signal_chain import SignalChain, filter_alpha
+from robot_models.simulation.signal_chain import SignalChain, filter_alpha
 
 from . import protocol as P
 from .protocol import AxisLayout, ProtocolError
@@ -286,7 +286,7 @@ class BridgeCore:
         self._hb_counter = 0
         self._consecutive_missing = 0
         self._inflight: dict[int, tuple[list, list]] = {}   # sample -> (frames, codes applied)
-        # feedback and command paths: robot_models.signal_chain's arithmetic on Python
+        # feedback and command paths: robot_models.simulation.signal_chain's arithmetic on Python
         # numbers (hw_bridge.scalar_chain: cheaper than numpy calls at a few axes)
         self.sc = ScalarChain(self.chain)
         self.decoder = ScalarDecoder(self.sc, config.home)

@@ -45,7 +45,7 @@ from pose_control.messages import STAMP_WORDS, effort_codec, joint_state
 from pose_control.node_main import NodeConfigError, run, stream_qos
 from robot_models.base import ConfigError
 from robot_models.description import load_description
-from robot_models.signal_chain import SignalChain
+from robot_models.simulation.signal_chain import SignalChain
 
 from pose_control.cdr import JointStateWriter, locate_float64_multiarray
 from pose_control.rt import raise_other_threads

@@ -7,7 +7,7 @@ motors and the robot, answering on a CAN bus the way the lab's hardware does.
   fold-back to the continuous current after ``peak_time`` s at peak current.
 * Motors and transmission, robot dynamics with friction: ``robot_models``
   (:class:`robot_models.simulation.Plant`); the DAC -> effort and joint -> counts
-  arithmetic is :class:`robot_models.signal_chain.SignalChain`'s device side, the
+  arithmetic is :class:`robot_models.simulation.signal_chain.SignalChain`'s device side, the
   same code the in-process simulation runs.
 * Its own watchdog: no complete command set for ``watchdog_timeout`` -> outputs 0 V,
   state ``watchdog`` (latched until a CONTROL frame enables again), an error frame.
@@ -17,7 +17,7 @@ answered with the feedback frames.  ``realtime``: the robot advances by the wall
 time elapsed, and a newly latched command takes effect at its arrival (the plant
 is integrated up to that instant first: a true zero-order hold).  ``lockstep``
 (CONTROL.lockstep = 1): the robot advances by exactly one period per SYNC with the
-command latched before it, which is :mod:`robot_models.engine`'s order with no
+command latched before it, which is :mod:`robot_models.simulation.engine`'s order with no
 delay; wall time plays no part.
 
 Values the seeds do not give live in the robot's YAML (``robot_models/robots``),
@@ -33,7 +33,7 @@ import time
 
 import numpy as np
 
-from robot_models.signal_chain import EFFORT_PER_AMP, SignalChain
+from robot_models.simulation.signal_chain import EFFORT_PER_AMP, SignalChain
 from robot_models.simulation import Plant, PlantError
 
 from . import protocol as P

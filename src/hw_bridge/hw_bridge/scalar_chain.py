@@ -1,4 +1,4 @@
-"""The per-sample arithmetic of :mod:`robot_models.signal_chain` on Python numbers.
+"""The per-sample arithmetic of :mod:`robot_models.simulation.signal_chain` on Python numbers.
 
 Why (docs/PROTOCOL.md, "Performance of the realtime mode"): the bridge and the emulated DAQ handle a handful of axes
 per sample, right after a 1 ms sleep, when every call into numpy or a compiled
@@ -7,25 +7,25 @@ data are out of the caches.  The same few operations on Python floats and lists 
 5-9 us.  So the bridge's hot path uses these transcriptions of the kernels, and the
 kernels stay the one definition:
 
-* each function here is the kernel of the same name in ``robot_models.signal_chain``,
+* each function here is the kernel of the same name in ``robot_models.simulation.signal_chain``,
   line for line, with the same IEEE operations in the same order (``round`` is
   ``np.rint``'s round-half-even; integer ``%`` and ``//`` are Python's floor
   semantics in both);
 * ``test_scalar_chain.py`` checks them against the kernels bit for bit on random
   inputs, and the lockstep tests check the whole CAN chain against
-  ``robot_models.engine`` with zero tolerance.
+  ``robot_models.simulation.engine`` with zero tolerance.
 """
 from __future__ import annotations
 
 import math
 
-from robot_models.signal_chain import (AMP_GAIN, COUNTS_PER_UNIT, CURRENT_LIMITED, DAC_SATURATED,
-                                       EFFORT_PER_AMP, EFFORT_PER_VOLT, EFFORT_SATURATED, LIMIT, PEAK_CURRENT,
-                                       SignalChain)
+from robot_models.simulation.signal_chain import (AMP_GAIN, COUNTS_PER_UNIT, CURRENT_LIMITED, DAC_SATURATED,
+                                                  EFFORT_PER_AMP, EFFORT_PER_VOLT, EFFORT_SATURATED, LIMIT,
+                                                  PEAK_CURRENT, SignalChain)
 
 
 class ScalarChain:
-    """A :class:`~robot_models.signal_chain.SignalChain`'s constants as Python lists."""
+    """A :class:`~robot_models.simulation.signal_chain.SignalChain`'s constants as Python lists."""
 
     def __init__(self, chain: SignalChain):
         cp = chain.cp

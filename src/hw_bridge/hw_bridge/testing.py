@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-from robot_models.signal_chain import ActuatorSpec, DaqSpec, SignalChain
+from robot_models.simulation.signal_chain import ActuatorSpec, DaqSpec, SignalChain
 from robot_models.simulation import PlantError
 
 from . import protocol as P

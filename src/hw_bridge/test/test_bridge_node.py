@@ -18,7 +18,7 @@ from std_srvs.srv import Trigger  # noqa: E402
 import can  # noqa: E402
 from pose_control.messages import effort_codec, stamp_to_ns  # noqa: E402
 from pose_control.node_main import NodeConfigError, make_executor, stream_qos  # noqa: E402
-from robot_models.signal_chain import EncoderDecoder, VelocityEstimator  # noqa: E402
+from robot_models.simulation.signal_chain import EncoderDecoder, VelocityEstimator  # noqa: E402
 from robot_models.simulation import Plant  # noqa: E402
 
 from hw_bridge import protocol as P  # noqa: E402

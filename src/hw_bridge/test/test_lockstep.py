@@ -2,7 +2,7 @@
 
 Bridge core + emulated DAQ, the command computed in the sample callback; every test
 runs over python-can's virtual bus (the DAQ on its own thread) and over the inline
-link of ``backend:=sim`` (hw_bridge.simlink: the DAQ answering in the sender's thread).  Reference: the same kernels in :mod:`robot_models.engine`'s order
+link of ``backend:=sim`` (hw_bridge.simlink: the DAQ answering in the sender's thread).  Reference: the same kernels in :mod:`robot_models.simulation.engine`'s order
 (counts of the plant at sample k -> decode -> velocity filter -> command -> DAC
 codes -> device effort -> plant advances dt).  Same arithmetic in the same order,
 so the tolerance is zero: the numbers must be identical.
@@ -13,9 +13,9 @@ import threading
 import numpy as np
 import pytest
 
-from robot_models.controllers import Reference, make_controller
-from robot_models.signal_chain import EncoderDecoder, VelocityEstimator
+from robot_models.control import Reference, make_controller
 from robot_models.simulation import Plant, run_closed_loop
+from robot_models.simulation.signal_chain import EncoderDecoder, VelocityEstimator
 from robot_models.trajectories import make_trajectory
 
 from hw_bridge import protocol as P
@@ -109,7 +109,7 @@ def test_open_loop_profile_moves_the_fivebar_as_the_plant_predicts(pair, fivebar
 
 def test_lockstep_with_a_controller_reproduces_the_engine_exactly(pair, fivebar):
     """The ROS-free core in lockstep + a PD controller in the sample callback gives the
-    same command at every sample as robot_models.engine with the chain and delay 0."""
+    same command at every sample as robot_models.simulation.engine with the chain and delay 0."""
     model = fivebar.model
     sim = fivebar.simulation
     traj = make_trajectory(fivebar.trajectory, model.n)

@@ -1,13 +1,13 @@
-"""hw_bridge.scalar_chain is robot_models.signal_chain's kernels on Python numbers: the
+"""hw_bridge.scalar_chain is robot_models.simulation.signal_chain's kernels on Python numbers: the
 same results, bit for bit, on random inputs (the lockstep tests then check the whole
-chain against robot_models.engine)."""
+chain against robot_models.simulation.engine)."""
 import math
 
 import numpy as np
 from hypothesis import given, settings, strategies as st
 
 from robot_models.description import load_description
-from robot_models.signal_chain import (CURRENT_LIMITED, EncoderDecoder, VelocityEstimator, filter_alpha)
+from robot_models.simulation.signal_chain import CURRENT_LIMITED, EncoderDecoder, VelocityEstimator, filter_alpha
 
 from hw_bridge.scalar_chain import ScalarChain, ScalarDecoder, ScalarVelocity
 from hw_bridge.testing import hexapod_like_chain

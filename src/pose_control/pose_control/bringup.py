@@ -32,9 +32,9 @@ import rclpy
 import rclpy.task
 
 from robot_models.base import ConfigError
-from robot_models.controllers import CONTROLLER_ORDER, check_controller_name
+from robot_models.control import CONTROLLER_ORDER, check_controller_name
 from robot_models.description import load_description
-from robot_models.report import metrics, write_metrics, write_plots, write_summary
+from robot_models.reports import metrics, write_metrics, write_plots, write_summary
 
 from .node_main import make_executor
 from .recorder import Recorder

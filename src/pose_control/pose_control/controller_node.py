@@ -22,7 +22,7 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from robot_models.base import ConfigError
-from robot_models.controllers import CONTROLLER_ORDER, Reference, make_controller
+from robot_models.control import CONTROLLER_ORDER, Reference, make_controller
 
 from . import common
 from .messages import controller_state_codec, desired_codec, effort_codec, pose_codec

@@ -19,9 +19,9 @@ from pose_control.messages import effort_codec, joint_state  # noqa: E402
 from pose_control.node_main import NodeConfigError, make_executor, stream_qos  # noqa: E402
 from pose_control.trajectory_node import TrajectoryNode  # noqa: E402
 from robot_models.description import load_description  # noqa: E402
-from robot_models.signal_chain import EncoderDecoder, VelocityEstimator  # noqa: E402
 from robot_models.simulate import build_run  # noqa: E402
 from robot_models.simulation import Plant, run_closed_loop  # noqa: E402
+from robot_models.simulation.signal_chain import EncoderDecoder, VelocityEstimator  # noqa: E402
 
 DESC = load_description("fivebar")
 

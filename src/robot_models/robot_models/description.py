@@ -17,7 +17,7 @@ import numpy as np
 import yaml
 
 from .base import ConfigError, RobotModel
-from .signal_chain import ActuatorSpec, DaqSpec, SignalChain
+from .simulation.signal_chain import ActuatorSpec, DaqSpec, SignalChain
 
 _TOP_KEYS = {"robot", "model", "kinematics", "actuators", "daq", "signal_processing",
              "simulation", "trajectory", "controllers", "geometry", "inertia"}

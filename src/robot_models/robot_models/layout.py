@@ -6,8 +6,8 @@ float64 vector with this layout (row-major matrices)::
     q[n] qd[n] rho[m] rho_dot[m] chi[n] chi_dot[n] J_A[n*n] J_A_inv[n*n]
     S[m*n] S_dot[m*n] Ms[n*n] Cs[n*n] gs[n] margins[k]
 
-so that the control-law kernels (:mod:`robot_models.laws`) and the compiled
-simulation engine (:mod:`robot_models.engine`) read them without any Python object
+so that the control-law kernels (:mod:`robot_models.control.laws`) and the compiled
+simulation engine (:mod:`robot_models.simulation.engine`) read them without any Python object
 in between.  ``offsets`` is the int64 array of the start of each field, in the order
 of :data:`FIELDS`, plus the total size at the end.
 

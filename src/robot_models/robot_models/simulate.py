@@ -15,10 +15,11 @@ import json
 import sys
 
 from .base import ConfigError
-from .controllers import CONTROLLER_ORDER, check_controller_name, make_controller
+from .control.controllers import CONTROLLER_ORDER, check_controller_name, make_controller
 from .description import available_robots, load_description
-from .report import metrics, write_metrics, write_plots, write_summary
-from .simulation import run_closed_loop
+from .reports.plots import write_plots
+from .reports.summary import metrics, write_metrics, write_summary
+from .simulation.closed_loop import run_closed_loop
 from .trajectories import TrajectoryError, make_trajectory, with_duration
 
 

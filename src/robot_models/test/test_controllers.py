@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from robot_models.base import ConfigError
-from robot_models.controllers import CONTROLLER_ORDER, Reference, gain_matrix, make_controller
+from robot_models.control import CONTROLLER_ORDER, Reference, gain_matrix, make_controller
 from robot_models.description import load_description
 
 DESC = load_description("fivebar")

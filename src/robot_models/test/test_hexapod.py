@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from robot_models.base import BAD_INPUT, ModelInputError
-from robot_models.controllers import ComputedTorque, Reference, make_controller
+from robot_models.control import ComputedTorque, Reference, make_controller
 from robot_models.base import ConfigError
 from robot_models.description import load_description
 from robot_models.hexapod import Hexapod, HexapodParams

@@ -7,8 +7,8 @@ from hypothesis import strategies as st
 
 from robot_models.base import ConfigError
 from robot_models.description import load_description
-from robot_models.signal_chain import (CURRENT_LIMITED, DAC_SATURATED, EFFORT_SATURATED, ActuatorSpec, DaqSpec,
-                                       EncoderDecoder, SignalChain, VelocityEstimator)
+from robot_models.simulation.signal_chain import (CURRENT_LIMITED, DAC_SATURATED, EFFORT_SATURATED, ActuatorSpec,
+                                                  DaqSpec, EncoderDecoder, SignalChain, VelocityEstimator)
 
 DESC = load_description("fivebar")
 CHAIN = DESC.chain

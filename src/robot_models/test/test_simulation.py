@@ -7,13 +7,13 @@ import sys
 import numpy as np
 import pytest
 
-from robot_models.controllers import Reference, make_controller
+from robot_models.control import Reference, make_controller
 from robot_models.description import load_description
 from robot_models.fivebar import FiveBar, FiveBarParams
-from robot_models.report import metrics
-from robot_models.signal_chain import EncoderDecoder, VelocityEstimator
+from robot_models.reports import metrics
 from robot_models.simulate import build_run
 from robot_models.simulation import Plant, run_closed_loop
+from robot_models.simulation.signal_chain import EncoderDecoder, VelocityEstimator
 
 DESC = load_description("fivebar")
 NOFRICTION = {"fv_pos": [0, 0], "fv_neg": [0, 0], "fc_pos": [0, 0], "fc_neg": [0, 0]}

@@ -30,7 +30,7 @@ from abc import ABC, abstractmethod
 import numpy as np
 
 from . import laws
-from .base import ConfigError, PoseState, RobotModel
+from ..base import ConfigError, PoseState, RobotModel
 
 
 class Reference:

@@ -1,15 +1,12 @@
 """Closed-loop simulation: the plant, the optional lab signal chain, a pose controller.
 
-Plant
------
-The minimal joint-space model with friction (thesis 4.45 plus 4.49) integrated with
-classical RK4 at ``substeps`` fixed sub-steps per control period (default 2, i.e.
-0.5 ms), with zero-order hold of the effort over the period.  Coulomb friction is
-smoothed, sign(v) -> tanh(v / coulomb_smoothing), so that a fixed step can cross
-v = 0 (default 0.005 rad/s; ``tests`` check the result converges as the step shrinks).
+The loop runs compiled (:mod:`robot_models.simulation.engine`), its plant integrated as
+:class:`robot_models.simulation.plant.Plant` is (the minimal joint-space model with
+friction, RK4, zero-order hold of the effort); :func:`run_closed_loop` returns a
+:class:`RunRecord`.
 
 Hardware effects (``hardware_effects=True``), the same arithmetic as the CAN chain
-(:mod:`robot_models.signal_chain`): effort limit and 14-bit DAC quantisation,
+(:mod:`robot_models.simulation.signal_chain`): effort limit and 14-bit DAC quantisation,
 amplifier current limit, encoder quantisation and 24-bit counter wrap, velocity by
 filtered differentiation, and ``delay_samples`` samples of computation delay.
 """
@@ -20,41 +17,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import engine, laws
-from .base import RobotModel
-from .controllers import PoseController
+from ..base import RobotModel
+from ..control import laws
+from ..control.controllers import PoseController
+from ..trajectories import Trajectory
+from . import engine
 from .signal_chain import SignalChain, filter_alpha
-from .trajectories import Trajectory
-
-
-class PlantError(RuntimeError):
-    """The simulated mechanism reached a configuration the model cannot continue from."""
-
-
-class Plant:
-    """The simulated robot: state (q, q_dot), advanced by :meth:`step` under constant effort."""
-
-    def __init__(self, model: RobotModel, q0, qd0=None, coulomb_smoothing: float = 0.005,
-                 substeps: int = 2):
-        if substeps < 1:
-            raise ValueError("substeps must be >= 1")
-        self.model = model
-        self.substeps = int(substeps)
-        self.coulomb_smoothing = float(coulomb_smoothing)
-        self._aux = model.sim_params(self.coulomb_smoothing)
-        self._step = engine.rk4_stepper(model.accel_kernel)
-        self.reset(q0, qd0)
-
-    def reset(self, q0, qd0=None):
-        self.q = np.array(q0, dtype=float)
-        self.qd = np.zeros(self.model.n) if qd0 is None else np.array(qd0, dtype=float)
-
-    def step(self, tau, dt: float) -> None:
-        code, q, qd = self._step(self.q, self.qd, np.asarray(tau, dtype=float), self._aux, float(dt),
-                                 self.substeps)
-        if code != 0:
-            raise PlantError(f"plant stopped at q = {self.q.tolist()}: kernel status {code}")
-        self.q, self.qd = q, qd
 
 
 @dataclass
@@ -95,7 +63,7 @@ def run_closed_loop(model: RobotModel, controller: PoseController, trajectory: T
     ``delay_samples`` delays the applied effort by that many periods (0 or 1 typical).
     ``plant_model`` (default ``model``) is the robot that is simulated, so a model
     mismatch between controller and plant can be studied.  The loop runs compiled
-    (:mod:`robot_models.engine`); the controller object's gains and state are used and
+    (:mod:`robot_models.simulation.engine`); the controller object's gains and state are used and
     its internal state (integral, estimate) is left where the run ended.
     """
     n = model.n

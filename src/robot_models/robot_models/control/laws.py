@@ -1,9 +1,9 @@
 """Compiled pose-space control laws: the one implementation of each law.
 
-:mod:`robot_models.controllers` wraps these for Python callers (the ROS controller
-node, tests); :mod:`robot_models.engine` calls them from the compiled closed-loop
+:mod:`robot_models.control.controllers` wraps these for Python callers (the ROS controller
+node, tests); :mod:`robot_models.simulation.engine` calls them from the compiled closed-loop
 simulator.  The equations and the choice between the thesis's variants are
-documented in :mod:`robot_models.controllers`.
+documented in :mod:`robot_models.control.controllers`.
 
 Gains are packed as ``K[5, n, n] = [Kp, Kv, Ki, Lambda, Kd]`` (unused ones zero).
 """
@@ -13,8 +13,8 @@ import math
 
 import numpy as np
 
-from ._jit import njit
-from .layout import CHI, CHID, CS, GS, JA, MARG, MS, mat, vec
+from .._jit import njit
+from ..layout import CHI, CHID, CS, GS, JA, MARG, MS, mat, vec
 
 PD, PID, PD_PRECOMPENSATION, PD_PLUS, PD_COMPENSATION, COMPUTED_TORQUE, ADAPTIVE = range(7)
 LAW_IDS = {"pd": PD, "pid": PID, "pd_precompensation": PD_PRECOMPENSATION, "pd_plus": PD_PLUS,

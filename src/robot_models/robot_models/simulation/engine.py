@@ -10,8 +10,8 @@ trajectory             :func:`robot_models.trajectories.sample_kernel`
 measured state         ``model.state_kernel``
 desired state          ``model.pose_kernel`` (PD with precompensation)
 regressor              ``model.regressor_kernel`` (adaptive law)
-control law            :func:`robot_models.laws.control_step`
-signal chain           :mod:`robot_models.signal_chain` kernels
+control law            :func:`robot_models.control.laws.control_step`
+signal chain           :mod:`robot_models.simulation.signal_chain` kernels
 plant                  RK4 over ``model.accel_kernel``
 =====================  ===============================================
 
@@ -22,10 +22,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import laws
-from ._jit import njit
+from .._jit import njit
+from ..control import laws
+from ..trajectories import sample_kernel
 from .signal_chain import apply_kernel, command_kernel, counts_kernel, decode_kernel, velocity_kernel
-from .trajectories import sample_kernel
 
 # indices of the int64 ``stats`` output
 CONTROL_FAILURES, SATURATIONS, PLANT_CODE, LAST_STEP, FIRST_FAIL_CODE, FIRST_FAIL_STEP = range(6)

@@ -28,8 +28,8 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from ._jit import njit
-from .base import ConfigError
+from .._jit import njit
+from ..base import ConfigError
 
 
 @dataclass(frozen=True)
