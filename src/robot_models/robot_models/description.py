@@ -8,6 +8,7 @@ Every key is validated; an error names the key.
 from __future__ import annotations
 
 import copy
+import importlib
 import math
 import os
 from dataclasses import dataclass, field
@@ -23,22 +24,21 @@ _TOP_KEYS = {"robot", "model", "kinematics", "actuators", "daq", "signal_process
              "simulation", "trajectory", "controllers", "geometry", "inertia"}
 
 
-def _model_factories():
-    # imported lazily so that a robot's module is only loaded when asked for
-    from . import fivebar
-    factories = {"fivebar": fivebar.FiveBar.from_config}
-    try:
-        from . import hexapod
-        factories["hexapod"] = hexapod.Hexapod.from_config
-    except ImportError:  # pragma: no cover - while the module does not exist
-        pass
-    try:
-        from . import serial_arms
-        factories["serial2r"] = serial_arms.Serial2R.from_config
-        factories["teachbot"] = serial_arms.Teachbot.from_config
-    except ImportError:  # pragma: no cover
-        pass
-    return factories
+#: robot name -> "module:Class" of its model, imported only when that robot is loaded
+MODELS = {
+    "fivebar": "robot_models.fivebar:FiveBar",
+    "hexapod": "robot_models.hexapod:Hexapod",
+    "serial2r": "robot_models.serial_arms:Serial2R",
+    "teachbot": "robot_models.serial_arms:Teachbot",
+}
+
+
+def model_class(name) -> type[RobotModel]:
+    """The model class of robot ``name`` (from :data:`MODELS`); ConfigError for an unknown one."""
+    if name not in MODELS:
+        raise ConfigError(f"robot: {name!r} has no model implementation (known robots: {sorted(MODELS)})")
+    module, cls = MODELS[name].split(":")
+    return getattr(importlib.import_module(module), cls)
 
 
 def available_robots() -> list[str]:
@@ -118,10 +118,7 @@ def load_description(name_or_path: str = "fivebar", overrides: dict | None = Non
     if unknown:
         raise ConfigError(f"robot description: unknown top-level keys {sorted(unknown)}")
     name = data.get("robot")
-    factories = _model_factories()
-    if name not in factories:
-        raise ConfigError(f"robot: {name!r} has no model implementation (have {sorted(factories)})")
-    model = factories[name](data)
+    model = model_class(name).from_config(data)
     n = model.n
 
     chain = None

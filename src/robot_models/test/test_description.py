@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from robot_models.base import ConfigError
-from robot_models.description import available_robots, load_description
+from robot_models.description import MODELS, available_robots, load_description, model_class
 
 
 def test_fivebar_description_loads_with_the_thesis_values():
@@ -34,3 +34,18 @@ def test_overrides_and_errors_name_the_key(tmp_path):
     f = tmp_path / "mine.yaml"
     f.write_text("robot: fivebar\nmodel: {l0: 0.1}\n")
     assert load_description(str(f)).model.params.l0 == 0.1
+
+
+def test_an_unknown_robot_is_a_config_error_listing_the_known_ones(tmp_path):
+    f = tmp_path / "wheeled.yaml"
+    f.write_text("robot: wheeled\n")
+    with pytest.raises(ConfigError, match=r"robot: 'wheeled' has no model implementation "
+                                          r"\(known robots: \['fivebar', 'hexapod', 'serial2r', 'teachbot'\]\)"):
+        load_description(str(f))
+
+
+def test_every_registered_model_class_is_importable_and_every_robot_yaml_is_registered():
+    assert set(MODELS) == set(available_robots())
+    for name in MODELS:
+        assert model_class(name).name == name
+
