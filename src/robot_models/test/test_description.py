@@ -1,3 +1,5 @@
+import re
+
 import numpy as np
 import pytest
 
@@ -48,4 +50,24 @@ def test_every_registered_model_class_is_importable_and_every_robot_yaml_is_regi
     assert set(MODELS) == set(available_robots())
     for name in MODELS:
         assert model_class(name).name == name
+
+
+@pytest.mark.parametrize("robot, overrides, field", [
+    ("fivebar", {"model": {"l1": True}}, "fivebar model.l1"),
+    ("hexapod", {"inertia": {"leg_mass": True}}, "hexapod geometry/inertia/model.leg_mass"),
+    ("serial2r", {"model": {"m1": True}}, "serial2r model.m1"),
+    ("teachbot", {"model": {"m2": True}}, "teachbot model.m2"),
+])
+def test_a_bool_is_refused_for_a_numeric_parameter_naming_the_field(robot, overrides, field):
+    with pytest.raises(ConfigError, match=rf"^{re.escape(field)}: must be a finite number [>=]+ 0, got True$"):
+        load_description(robot, overrides)
+
+
+@pytest.mark.parametrize("robot, overrides, field", [
+    ("fivebar", {"model": {"fv_pos": [0.01, False]}}, "fivebar model.fv_pos[1]"),
+    ("serial2r", {"model": {"fc_neg": [True, 0.0]}}, "serial2r model.fc_neg[0]"),
+])
+def test_a_bool_is_refused_in_a_friction_list_naming_the_entry(robot, overrides, field):
+    with pytest.raises(ConfigError, match=rf"^{re.escape(field)}: must be a finite number >= 0, got (True|False)$"):
+        load_description(robot, overrides)
 

@@ -1,14 +1,12 @@
 """Parameters of the five-bar: :class:`FiveBarParams` (thesis Tables 4.1 and 4.2)."""
 from __future__ import annotations
 
-import math
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from ..base import ConfigError
 from ..friction import friction_coeffs
-from ..util import params_from_dict
+from ..util import check_params, params_from_dict
 
 
 @dataclass
@@ -47,23 +45,8 @@ class FiveBarParams:
     def from_dict(cls, d: dict | None) -> "FiveBarParams":
         return params_from_dict(cls, d, "fivebar model")
 
-    def validate(self) -> None:
-        for name in ("l0", "l1", "l2", "l3", "l4", "lc1", "lc2", "lc3", "lc4",
-                     "m1", "m2", "m3", "m4", "I1", "I2", "I3", "I4"):
-            v = getattr(self, name)
-            if not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
-                raise ConfigError(f"fivebar model.{name}: must be a finite number >= 0, got {v!r}")
-        for name in ("l0", "l1", "l2", "l3", "l4"):
-            if getattr(self, name) <= 0:
-                raise ConfigError(f"fivebar model.{name}: link length must be > 0")
-        for name in ("fv_pos", "fv_neg", "fc_pos", "fc_neg"):
-            v = getattr(self, name)
-            if len(v) != 2:
-                raise ConfigError(f"fivebar model.{name}: expected 2 values (one per motor), got {v!r}")
-        try:
-            friction_coeffs(self.fv_pos, self.fv_neg, self.fc_pos, self.fc_neg)
-        except ValueError as exc:
-            raise ConfigError(f"fivebar model friction: {exc}") from None
+    def validate(self, where: str = "fivebar model") -> None:
+        check_params(self, where, joints=2, positive=("l0", "l1", "l2", "l3", "l4"))
 
     def geometry(self) -> np.ndarray:
         return np.array([self.l0, self.l1, self.l2, self.l3, self.l4])

@@ -6,13 +6,13 @@ constants below are the indices of its entries.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
 from ..base import ConfigError
 from ..friction import friction_coeffs
-from ..util import check_keys
+from ..util import check_params, params_from_dict
 
 # ----------------------------------------------------------- parameter vector
 # aux = [P[0:NP], phi_guess(3)];  sim_aux = [aux, friction (6x4), smooth]
@@ -69,31 +69,14 @@ class HexapodParams:
 
     @classmethod
     def from_dict(cls, d: dict | None, where: str = "hexapod") -> "HexapodParams":
-        d = dict(d or {})
-        check_keys(d, cls, where)
-        p = cls(**d)
-        p.validate(where)
-        return p
+        return params_from_dict(cls, d, where)
 
     def validate(self, where: str = "hexapod") -> None:
-        for f in fields(self):
-            v = getattr(self, f.name)
-            if f.name.startswith(("fv_", "fc_")):
-                if not isinstance(v, (list, tuple)) or len(v) != 6:
-                    raise ConfigError(f"{where}.{f.name}: expected 6 values (one per rail), got {v!r}")
-                continue
-            if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v) or v < 0:
-                raise ConfigError(f"{where}.{f.name}: must be a finite number >= 0, got {v!r}")
-            if f.name in self._POSITIVE and v <= 0:
-                raise ConfigError(f"{where}.{f.name}: must be > 0, got {v!r}")
+        check_params(self, where, joints=6, positive=self._POSITIVE)
         if self.L_P >= self.L_B:
             raise ConfigError(f"{where}.L_P: the platform triangle must be smaller than the base (L_P < L_B)")
         if not (0.0 <= self.leg_com_from_U <= self.L):
             raise ConfigError(f"{where}.leg_com_from_U: must lie on the leg, in [0, L]")
-        try:
-            friction_coeffs(self.fv_pos, self.fv_neg, self.fc_pos, self.fc_neg)
-        except ValueError as exc:
-            raise ConfigError(f"{where} friction: {exc}") from None
 
     def friction_coeffs(self) -> np.ndarray:
         return friction_coeffs(self.fv_pos, self.fv_neg, self.fc_pos, self.fc_neg)

@@ -7,8 +7,8 @@ import math
 import numpy as np
 
 from ..base import ConfigError, KinematicsResult, ModelInputError, PoseState, RobotModel, as_vector
-from ..friction import friction_coeffs, friction_kernel
-from ..util import params_from_dict, wrap_angle as _wrap
+from ..friction import friction_kernel
+from ..util import wrap_angle as _wrap
 
 # status codes of the kernels
 OK = 0
@@ -20,28 +20,6 @@ NUMERICAL_FLOOR = 1e-9
 
 
 # ------------------------------------------------------------------ helpers
-
-
-def _check_number(owner: str, name: str, v, positive: bool = False) -> None:
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0 \
-            or (positive and v <= 0):
-        raise ConfigError(f"{owner} model.{name}: must be a finite number {'> 0' if positive else '>= 0'}, "
-                          f"got {v!r}")
-
-
-def _check_friction(owner: str, obj, n: int) -> None:
-    for name in ("fv_pos", "fv_neg", "fc_pos", "fc_neg"):
-        v = getattr(obj, name)
-        if not isinstance(v, (list, tuple)) or len(v) != n:
-            raise ConfigError(f"{owner} model.{name}: expected {n} values (one per motor), got {v!r}")
-    try:
-        friction_coeffs(obj.fv_pos, obj.fv_neg, obj.fc_pos, obj.fc_neg)
-    except ValueError as exc:
-        raise ConfigError(f"{owner} model friction: {exc}") from None
-
-
-def _params_from_dict(cls, d, owner):
-    return params_from_dict(cls, d, f"{owner} model")
 
 
 def _kin_float(kin: dict, key: str, default: float, owner: str) -> float:

@@ -7,7 +7,7 @@ import numpy as np
 
 from ...base import ConfigError
 from ...friction import friction_coeffs
-from ..common import _check_friction, _check_number, _params_from_dict
+from ...util import check_params, params_from_dict
 
 
 @dataclass
@@ -37,14 +37,12 @@ class Serial2RParams:
 
     @classmethod
     def from_dict(cls, d: dict | None) -> "Serial2RParams":
-        return _params_from_dict(cls, d, "serial2r")
+        return params_from_dict(cls, d, "serial2r model")
 
-    def validate(self) -> None:
-        for name in ("l1", "l2", "lc1", "lc2", "m1", "m2", "I1", "I2", "gravity"):
-            _check_number("serial2r", name, getattr(self, name), positive=name in ("l1", "l2", "m2"))
-        _check_friction("serial2r", self, 2)
+    def validate(self, where: str = "serial2r model") -> None:
+        check_params(self, where, joints=2, positive=("l1", "l2", "m2"))
         if self.m1 * self.lc1 ** 2 + self.I1 <= 0 and self.I2 <= 0:
-            raise ConfigError("serial2r model: m1 lc1^2 + I1 and I2 are both zero, the inertia matrix is "
+            raise ConfigError(f"{where}: m1 lc1^2 + I1 and I2 are both zero, the inertia matrix is "
                               "singular at sin(q2) = 0; give link 1 or link 2 some inertia")
 
     def theta_dynamic(self) -> np.ndarray:

@@ -6,7 +6,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from ...friction import friction_coeffs
-from ..common import _check_friction, _check_number, _params_from_dict
+from ...util import check_params, params_from_dict
 
 
 @dataclass
@@ -43,14 +43,10 @@ class TeachbotParams:
 
     @classmethod
     def from_dict(cls, d: dict | None) -> "TeachbotParams":
-        return _params_from_dict(cls, d, "teachbot")
+        return params_from_dict(cls, d, "teachbot model")
 
-    def validate(self) -> None:
-        for name in ("d1", "a2", "a3", "I1", "m2", "lc2", "Ixx2", "Iyy2", "Izz2", "m3", "lc3", "Ixx3",
-                     "Iyy3", "Izz3", "gravity"):
-            _check_number("teachbot", name, getattr(self, name),
-                          positive=name in ("a2", "a3", "I1", "Izz2", "Izz3"))
-        _check_friction("teachbot", self, 3)
+    def validate(self, where: str = "teachbot model") -> None:
+        check_params(self, where, joints=3, positive=("a2", "a3", "I1", "Izz2", "Izz3"))
 
     def dynamic(self) -> np.ndarray:
         """[I1, m2, lc2, Ixx2, Iyy2, Izz2, m3, lc3, Ixx3, Iyy3, Izz3, g] (kernel order)."""
