@@ -14,7 +14,7 @@ import pytest
 from robot_models.base import ConfigError, ModelInputError
 from robot_models.control import Reference, make_controller
 from robot_models.description import load_description
-from robot_models.simulation.engine import rk4_stepper
+from robot_models.integrators import rk4_stepper
 from robot_models.serial_arms import (ClosedChain, GraspTask, Serial2R, Serial2RParams, Teachbot,
                                       TeachbotParams, simulate_grasp)
 from robot_models.simulation import Plant, run_closed_loop

@@ -9,6 +9,7 @@ import numpy as np
 
 from .._jit import njit
 from ..base import KinematicsResult, ModelInputError, as_vector
+from ..integrators import rk4_system
 from ..projection import project, solve_small
 from .common import NUMERICAL_FLOOR, OK, SINGULAR
 
@@ -94,21 +95,8 @@ def _cc_accel(qp, u, tau, aux):
     return OK, ud, qpd
 
 
-@njit(cache=True)
-def _cc_rk4(qp, u, tau, aux, dt, substeps):
-    """RK4 of (q', u) with q'_dot = R(q') u, u_dot from :func:`_cc_accel`."""
-    h = dt / substeps
-    for _ in range(substeps):
-        c1, a1, v1 = _cc_accel(qp, u, tau, aux)
-        c2, a2, v2 = _cc_accel(qp + 0.5 * h * v1, u + 0.5 * h * a1, tau, aux)
-        c3, a3, v3 = _cc_accel(qp + 0.5 * h * v2, u + 0.5 * h * a2, tau, aux)
-        c4, a4, v4 = _cc_accel(qp + h * v3, u + h * a3, tau, aux)
-        code = c1 | c2 | c3 | c4
-        if code != 0:
-            return code, qp, u
-        qp = qp + (h / 6.0) * (v1 + 2.0 * v2 + 2.0 * v3 + v4)
-        u = u + (h / 6.0) * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
-    return 0, qp, u
+#: RK4 of (q', u) with q'_dot = R(q') u, u_dot from :func:`_cc_accel`
+_cc_rk4 = rk4_system(_cc_accel)
 
 
 class ClosedChain:

@@ -8,7 +8,7 @@ import numpy as np
 
 from ..base import ModelInputError, as_vector
 from ..control.controllers import ComputedTorque, Reference
-from ..simulation.engine import rk4_stepper
+from ..integrators import rk4_stepper
 from ..trajectories import PointToPoint
 from .closed_chain import ClosedChain
 from .serial2r import Serial2R

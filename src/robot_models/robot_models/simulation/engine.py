@@ -12,7 +12,7 @@ desired state          ``model.pose_kernel`` (PD with precompensation)
 regressor              ``model.regressor_kernel`` (adaptive law)
 control law            :func:`robot_models.control.laws.control_step`
 signal chain           :mod:`robot_models.simulation.signal_chain` kernels
-plant                  RK4 over ``model.accel_kernel``
+plant                  :func:`robot_models.integrators.rk4_stepper` over ``model.accel_kernel``
 =====================  ===============================================
 
 Per sample k (t = k dt): read the measurement of the plant state, compute the
@@ -24,6 +24,7 @@ import numpy as np
 
 from .._jit import njit
 from ..control import laws
+from ..integrators import rk4_stepper
 from ..trajectories import sample_kernel
 from .signal_chain import apply_kernel, command_kernel, counts_kernel, decode_kernel, velocity_kernel
 
@@ -31,39 +32,6 @@ from .signal_chain import apply_kernel, command_kernel, counts_kernel, decode_ke
 CONTROL_FAILURES, SATURATIONS, PLANT_CODE, LAST_STEP, FIRST_FAIL_CODE, FIRST_FAIL_STEP = range(6)
 
 _ENGINES: dict = {}
-_STEPPERS: dict = {}
-
-
-def rk4_stepper(accel_k):
-    """Compiled classical RK4 over ``accel_k`` with zero-order-hold effort.
-
-    ``step(q, qd, tau, sim_aux, dt, substeps) -> (code, q, qd)``; a non-zero code from
-    any stage stops the step and returns the state at its start."""
-    key = id(accel_k)
-    if key in _STEPPERS:
-        return _STEPPERS[key]
-
-    @njit
-    def rk4(q, qd, tau, sim_aux, dt, substeps):
-        h = dt / substeps
-        for _ in range(substeps):
-            c1, a1 = accel_k(q, qd, tau, sim_aux)
-            v1 = qd
-            c2, a2 = accel_k(q + 0.5 * h * v1, qd + 0.5 * h * a1, tau, sim_aux)
-            v2 = qd + 0.5 * h * a1
-            c3, a3 = accel_k(q + 0.5 * h * v2, qd + 0.5 * h * a2, tau, sim_aux)
-            v3 = qd + 0.5 * h * a2
-            c4, a4 = accel_k(q + h * v3, qd + h * a3, tau, sim_aux)
-            v4 = qd + h * a3
-            code = c1 | c2 | c3 | c4
-            if code != 0:
-                return code, q, qd
-            q = q + (h / 6.0) * (v1 + 2.0 * v2 + 2.0 * v3 + v4)
-            qd = qd + (h / 6.0) * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
-        return 0, q, qd
-
-    _STEPPERS[key] = rk4
-    return rk4
 
 
 @njit(cache=True)

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..base import RobotModel
-from . import engine
+from ..integrators import rk4_stepper
 
 
 class PlantError(RuntimeError):
@@ -29,7 +29,7 @@ class Plant:
         self.substeps = int(substeps)
         self.coulomb_smoothing = float(coulomb_smoothing)
         self._aux = model.sim_params(self.coulomb_smoothing)
-        self._step = engine.rk4_stepper(model.accel_kernel)
+        self._step = rk4_stepper(model.accel_kernel)
         self.reset(q0, qd0)
 
     def reset(self, q0, qd0=None):
