@@ -15,6 +15,7 @@ import numpy as np
 
 from .._jit import njit
 from ..layout import CHI, CHID, CS, GS, JA, MARG, MS, mat, vec
+from ..projection import matvec
 
 PD, PID, PD_PRECOMPENSATION, PD_PLUS, PD_COMPENSATION, COMPUTED_TORQUE, ADAPTIVE = range(7)
 LAW_IDS = {"pd": PD, "pid": PID, "pd_precompensation": PD_PRECOMPENSATION, "pd_plus": PD_PLUS,
@@ -39,25 +40,20 @@ def pose_errors(buf, off, n, ref, angular, err):
 @njit(cache=True)
 def reference_motion(ref, err, Lam, n, out):
     """Slotine-Li reference motion: out = [chi_dot_r, chi_ddot_r, s] (3n)."""
+    a = matvec(Lam, err[:n])
+    b = matvec(Lam, err[n:2 * n])
     for i in range(n):
-        a = 0.0
-        b = 0.0
-        for j in range(n):
-            a += Lam[i, j] * err[j]
-            b += Lam[i, j] * err[n + j]
-        out[i] = ref[n + i] + a            # chi_dot_r = chi_dot_d + Lambda e
-        out[n + i] = ref[2 * n + i] + b    # chi_ddot_r = chi_ddot_d + Lambda e_dot
-        out[2 * n + i] = err[n + i] + a    # s = e_dot + Lambda e
+        out[i] = ref[n + i] + a[i]            # chi_dot_r = chi_dot_d + Lambda e
+        out[n + i] = ref[2 * n + i] + b[i]    # chi_ddot_r = chi_ddot_d + Lambda e_dot
+        out[2 * n + i] = err[n + i] + a[i]    # s = e_dot + Lambda e
 
 
 @njit(cache=True)
 def _mv_add(A, x, out, scale):
-    n = out.shape[0]
-    for i in range(n):
-        acc = 0.0
-        for j in range(x.shape[0]):
-            acc += A[i, j] * x[j]
-        out[i] += scale * acc
+    """out += scale * A x."""
+    y = matvec(A, x)
+    for i in range(out.shape[0]):
+        out[i] += scale * y[i]
 
 
 @njit(cache=True)
@@ -119,10 +115,9 @@ def control_step(law, buf, off, n, dbuf, Y, ref, err, K, Gamma, z, zlim, theta, 
     JAm = mat(buf, off, JA, n, n)
     finite = True
     any_sat = False
+    tau = matvec(JAm.T, F)                   # tau = J_A^T F
     for i in range(n):
-        acc = 0.0
-        for j in range(n):
-            acc += JAm[j, i] * F[j]          # tau = J_A^T F
+        acc = tau[i]
         if not math.isfinite(acc):
             finite = False
         lim = effort_limit[i]
@@ -153,19 +148,11 @@ def control_step(law, buf, off, n, dbuf, Y, ref, err, K, Gamma, z, zlim, theta, 
     elif law == ADAPTIVE:
         p = theta.shape[0]
         s = rm[2 * n:3 * n]
-        YTs = np.zeros(p)
-        for k in range(p):
-            acc = 0.0
-            for i in range(n):
-                acc += Y[i, k] * s[i]
-            YTs[k] = acc
+        GYs = matvec(Gamma, matvec(Y.T, s))     # Gamma Y^T s
         ok = True
         new = np.zeros(p)
         for k in range(p):
-            acc = 0.0
-            for j in range(p):
-                acc += Gamma[k, j] * YTs[j]
-            v = theta[k] + dt * acc
+            v = theta[k] + dt * GYs[k]
             if not math.isfinite(v):
                 ok = False
             new[k] = min(max(v, th_min[k]), th_max[k])

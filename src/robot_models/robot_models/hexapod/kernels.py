@@ -15,7 +15,7 @@ import numpy as np
 from .._jit import njit
 from ..base import BAD_INPUT
 from ..layout import CHI, CHID, CS, GS, JA as JA_, JAI, MARG, MS, Q, QD, RHO, RHOD, SD, SS, make_offsets, mat, vec
-from ..projection import inverse_small, project
+from ..projection import inverse_small, matvec, project
 from ..util import finite as _finite
 from .dynamics import _dynamics
 from .kinematics import (_SQ3, _XR, NUMERICAL_FLOOR, OK, SINGULAR, _constraint_jacobian, _cross, _dk_solve, _euler_zyx,
@@ -176,19 +176,11 @@ def _fill(q, phi, chi_in, qd_in, chid_in, p, out):
     if vel_is_joint:
         for r in range(6):
             qd[r] = vel[r]
-        for r in range(6):
-            acc = 0.0
-            for c in range(6):
-                acc += JA[r, c] * qd[c]
-            chid[r] = acc
+        chid[:] = matvec(JA, qd)
     else:
         for r in range(6):
             chid[r] = vel[r]
-    for r in range(9):
-        acc = 0.0
-        for c in range(6):
-            acc += S[r, c] * chid[c]
-        rhod[r] = acc
+    rhod[:] = matvec(S, chid)
     if vel_is_joint:
         for r in range(6):
             rhod[r] = qd[r]
