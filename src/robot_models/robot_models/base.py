@@ -1,6 +1,9 @@
 """The robot-model interface every robot in this package implements.
 
-Notation follows the thesis (``shared/seeds/001_...``, chapters 2 and 3):
+Notation follows chapters 2 and 3 of I. Medina López, "Modelado y Control de Robots
+Paralelos en Espacio de Postura", M.Sc. thesis, Tecnológico Nacional de México /
+Instituto Tecnológico de La Laguna, Torreón, 2018 (advisors R. E. Campa Cocom,
+A. I. Soto Marrufo), the thesis (Medina López 2018) below:
 
 * ``q``   (n,)   active joints (rad for revolute, m for prismatic)
 * ``rho`` (m,)   non-minimal generalized coordinates, ``rho = [q; phi]``

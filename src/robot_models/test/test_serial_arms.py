@@ -1,4 +1,4 @@
-"""Tests of the serial arms (issue 6): Serial2R (seed 000) with its closed phase, Teachbot (seed 002).
+"""Tests of the serial arms (issue 6): Serial2R (Campos-Caldera et al. 2017) with its closed phase, Teachbot (Ramírez Arias & Rubiano Fonseca 2012).
 
 Layers: round trips and finite differences on the kinematics; structural properties
 of the dynamics (SPD, skew symmetry, energy); the absolute-angle formulation of the

@@ -4,8 +4,8 @@ Every law computes a pose-space generalized force F and applies it through the
 analytic Jacobian, ``tau_q = J_A^T(q) F`` (3.18-3.24).  Errors are
 ``e = chi_d - chi`` (angles wrapped) and ``e_dot = chi_dot_d - chi_dot``.
 
-Where the thesis's chapter-4 text disagrees with its own chapter-3 equations (see
-DESIGN.md), the laws here follow the equations that the stability proofs in the
+Where the thesis's chapter-4 text disagrees with its own chapter-3 equations (the errata
+are listed in docs/MODEL.md), the laws here follow the equations that the stability proofs in the
 literature (Kelly, Santibanez & Loria) are about:
 
 * PD with precompensation evaluates the model on the *desired* motion, eq. 3.20:

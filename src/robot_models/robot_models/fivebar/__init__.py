@@ -1,4 +1,8 @@
-"""Planar five-bar (RRRRR) parallel robot, thesis chapter 4 and appendix C.1.
+"""Planar five-bar (RRRRR) parallel robot, chapter 4 and appendix C.1 of
+I. Medina López, "Modelado y Control de Robots Paralelos en Espacio de Postura", M.Sc.
+thesis, Tecnológico Nacional de México / Instituto Tecnológico de La Laguna, Torreón,
+2018 (advisors R. E. Campa Cocom, A. I. Soto Marrufo), cited as the thesis (Medina López
+2018).
 
 What is where:
 

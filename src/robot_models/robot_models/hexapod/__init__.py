@@ -1,4 +1,8 @@
-"""Quanser 6-3-PUS "Hexapod" parallel robot, thesis chapter 5 and appendix B.
+"""Quanser 6-3-PUS "Hexapod" parallel robot, chapter 5 and appendix B of
+I. Medina López, "Modelado y Control de Robots Paralelos en Espacio de Postura", M.Sc.
+thesis, Tecnológico Nacional de México / Instituto Tecnológico de La Laguna, Torreón,
+2018 (advisors R. E. Campa Cocom, A. I. Soto Marrufo), cited as the thesis (Medina López
+2018).
 
 What is where:
 

@@ -1,4 +1,7 @@
-# Five-bar parallel robot of the thesis, chapter 4 (shared/seeds/001_..., Tables 4.1-4.3).
+# Five-bar parallel robot of chapter 4 (Tables 4.1-4.3) of I. Medina López, "Modelado y Control de
+# Robots Paralelos en Espacio de Postura", M.Sc. thesis, Tecnológico Nacional de México / Instituto
+# Tecnológico de La Laguna, Torreón, 2018 (advisors R. E. Campa Cocom, A. I. Soto Marrufo): the
+# thesis (Medina López 2018).
 # Every value that the thesis does not give is marked ASSUMPTION: replace it with the
 # prototype's data sheet value before trusting a hardware run.
 robot: fivebar
@@ -58,7 +61,7 @@ actuators:                  # one entry per active joint, in joint order
     continuous_current: 7.5
     effort_limit: 1.0
 
-daq:                        # Sensoray-626-like board (appendix A, DESIGN.md)
+daq:                        # Sensoray-626-like board (thesis appendix A)
   dac_bits: 14              # bipolar, codes -8192..8191
   dac_volts: 10.0           # full scale +-10 V
   encoder_bits: 24          # counters wrap modulo 2^24

@@ -1,4 +1,7 @@
-# Quanser 6-3-PUS Hexapod of the thesis, chapter 5 (shared/seeds/001_..., sections 5.1-5.4).
+# Quanser 6-3-PUS Hexapod of chapter 5 (sections 5.1-5.4) of I. Medina López, "Modelado y Control
+# de Robots Paralelos en Espacio de Postura", M.Sc. thesis, Tecnológico Nacional de México /
+# Instituto Tecnológico de La Laguna, Torreón, 2018 (advisors R. E. Campa Cocom, A. I. Soto
+# Marrufo): the thesis (Medina López 2018).
 # The thesis gives the geometry (5.4.2), the home configuration (5.84) and the motor
 # figures (0.530 N*m continuous <-> 333.01 N).  Its masses and inertias come from a
 # reference [24] that is not available, so every inertial, friction, encoder and
@@ -66,7 +69,7 @@ actuators:                  # one entry per rail, in joint order; effort in N
   - {<<: *rail, joint: q4}
   - {<<: *rail, joint: q5}
 
-daq:                        # Sensoray-626-like board (DESIGN.md)
+daq:                        # Sensoray-626-like board, as on the five-bar
   dac_bits: 14              # bipolar, codes -8192..8191 (0.081 N per code here)
   dac_volts: 10.0
   encoder_bits: 24          # counters wrap modulo 2^24

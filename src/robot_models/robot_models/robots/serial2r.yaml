@@ -1,6 +1,7 @@
-# 2-DOF serial arm of seed 000 (shared/seeds/000_0396c56b58884bbb.txt, Campos-Caldera et al.
-# 2017) moving in a VERTICAL plane with gravity along -y.  Joints are the MOTOR angles
-# q = (theta1, theta2 - theta1) and efforts the motor torques (docs/SERIAL_ARMS.md).
+# 2-DOF serial arm of C. Campos-Caldera, C. Campos-Caldera, A. Haynes, J. E. Alderete-Alderete,
+# "Modelo matemático completo para Robots Seriales", Revista de Ingeniería Tecnológica 1(3):18-26,
+# 2017 (Campos-Caldera et al. 2017), moving in a VERTICAL plane with gravity along -y.  Joints are
+# the MOTOR angles q = (theta1, theta2 - theta1) and efforts the motor torques (docs/SERIAL_ARMS.md).
 # Every value the paper does not give is marked ASSUMPTION: replace it with the
 # prototype's data before trusting a hardware run.
 robot: serial2r
@@ -51,7 +52,7 @@ actuators:                  # one entry per motor, in joint order
     continuous_current: 7.5
     effort_limit: 30.0       # N*m (static gravity torque up to about 12 N*m)
 
-daq:                        # Sensoray-626-like board (DESIGN.md)
+daq:                        # Sensoray-626-like board, as on the five-bar
   dac_bits: 14
   dac_volts: 10.0
   encoder_bits: 24

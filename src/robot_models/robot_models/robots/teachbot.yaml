@@ -1,7 +1,9 @@
-# Teachbot-01, 3-DOF anthropomorphic arm of seed 002 (shared/seeds/002_c9051b806d3082c3.txt,
-# Ramirez Arias & Rubiano Fonseca 2012).  q = DH joint angles of Table 1, chi = (x, y, z) of
-# the wrist point in m.  The paper is kinematic only: EVERY dynamic value below is an
-# ASSUMPTION (estimated; see docs/SERIAL_ARMS.md), so are the drives.
+# Teachbot-01, 3-DOF anthropomorphic arm of J. L. Ramírez Arias, A. Rubiano Fonseca, "Modelamiento
+# matemático de la cinemática directa e inversa de un robot manipulador de tres grados de libertad",
+# Revista Ingeniería Solidaria 8(15):46-52, 2012 (Ramírez Arias & Rubiano Fonseca 2012).
+# q = DH joint angles of Table 1, chi = (x, y, z) of the wrist point in m.  The paper is kinematic
+# only: EVERY dynamic value below is an ASSUMPTION (estimated; see docs/SERIAL_ARMS.md), so are the
+# drives.
 robot: teachbot
 
 model:

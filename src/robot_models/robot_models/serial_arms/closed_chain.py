@@ -100,7 +100,7 @@ _cc_rk4 = rk4_system(_cc_accel)
 
 
 class ClosedChain:
-    """Closed phase of seed 000: the tool holds an object against a surface.
+    """Closed phase of the 2-DOF arm of Campos-Caldera et al. (2017): the tool holds an object against a surface.
 
     The tool (gripper plus object) is a massless link of length ``tool_length`` l3
     on a free (unactuated) wrist at the end of link 2; its tip is held at the fixed

@@ -154,7 +154,7 @@ class _SerialBase(RobotModel):
         return self.S(q) @ as_vector(chi_dot, self.n, "chi_dot")
 
     def inverse_acceleration(self, q, qd, chi_ddot) -> np.ndarray:
-        """q_ddot = J_A^{-1} (chi_ddot - J_A_dot q_dot) (seed 000, after eq. 16)."""
+        """q_ddot = J_A^{-1} (chi_ddot - J_A_dot q_dot) (Campos-Caldera et al. 2017, after eq. 16)."""
         q = as_vector(q, self.n, "q")
         qd = as_vector(qd, self.n, "q_dot")
         return self.S(q) @ (as_vector(chi_ddot, self.n, "chi_ddot") - self._jac(q, qd)[2] @ qd)

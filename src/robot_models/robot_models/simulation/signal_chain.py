@@ -1,4 +1,4 @@
-"""The lab's signal chain between a controller's effort and the robot (DESIGN.md).
+"""The lab's signal chain between a controller's effort and the robot.
 
 Command path (the bridge computes the DAC code, the DAQ/amplifier/motor do the rest)::
 

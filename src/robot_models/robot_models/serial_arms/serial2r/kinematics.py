@@ -41,7 +41,7 @@ def _s2_jac(q, qd, l1, l2):
 
 @njit(cache=True)
 def _s2_ik(x, y, elbow, l1, l2):
-    """Inverse kinematics by Chace's construction (seed 000 eqs. 3-14, corrected).
+    """Inverse kinematics by Chace's construction (Campos-Caldera et al. 2017, eqs. 3-14, corrected).
 
     C = |P|, v = (l1^2 - l2^2 + C^2) / (2C) (eq. 8), u = sqrt(l1^2 - v^2) (eq. 6 prints
     sqrt(l1^2 - sigma): the square is missing), mu = P / C, lambda = mu x k.

@@ -16,7 +16,7 @@ from .parameters import Serial2RParams
 
 
 class Serial2R(_SerialBase):
-    """The 2-DOF arm of seed 000 in a vertical plane (motor angles, motor torques).
+    """The 2-DOF arm of Campos-Caldera et al. (2017) in a vertical plane (motor angles, motor torques).
 
     ``working_mode = (elbow,)`` selects the inverse-kinematics branch (elbow =
     sign(sin q2)); ``singularity_margin`` is the smallest |sin q2| that counts as

@@ -12,7 +12,7 @@ from ...util import check_params, params_from_dict
 
 @dataclass
 class Serial2RParams:
-    """Parameters of the 2-DOF arm (seed 000, section "Simulacion y Animacion").
+    """Parameters of the 2-DOF arm (Campos-Caldera et al. 2017, section "Simulación y Animación").
 
     Lengths m, masses kg, inertias kg*m^2 about each link's centre of mass, gravity m/s^2.
     ``lc_i`` is the distance of link i's centre of mass from its proximal joint.  The

@@ -58,7 +58,7 @@ def _tb_jac(q, qd, d1, a2, a3):
 
 @njit(cache=True)
 def _tb_ik(px, py, pz, shoulder, elbow, d1, a2, a3, theta1_axis):
-    """Closed-form inverse (seed 002 eqs. 19-43, corrected, SI units).
+    """Closed-form inverse (Ramírez Arias & Rubiano Fonseca 2012, eqs. 19-43, corrected, SI units).
 
     theta1 = atan2(Py, Px) (eq. 21; shoulder = -1: atan2(-Py, -Px)); a = Px c1 + Py s1
     (eq. 26), b = Pz - d1 (eq. 27); a cos theta2 + b sin theta2 = c with

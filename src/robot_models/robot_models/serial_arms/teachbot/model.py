@@ -14,7 +14,7 @@ from .parameters import TeachbotParams
 
 
 class Teachbot(_SerialBase):
-    """Teachbot-01 of seed 002 (3-DOF anthropomorphic arm), chi = (x, y, z) in m.
+    """Teachbot-01 of Ramírez Arias & Rubiano Fonseca (2012) (3-DOF anthropomorphic arm), chi = (x, y, z) in m.
 
     ``working_mode = (shoulder, elbow)`` selects the inverse-kinematics branch;
     ``singularity_margin`` is the smallest |sin theta3| and reach r / (a2 + a3) that
