@@ -1,7 +1,5 @@
 """Dynamics of the Hexapod: non-minimal model, regressor and joint-space plant.
 
-Dynamics
---------
 The thesis takes M, C, g from its reference [24], which is not available, so the
 non-minimal model is built here as a sum over rigid bodies (19 of the thesis's 25;
 the rest are lumped):
