@@ -87,14 +87,23 @@ def matmul(A, B):
 
 
 @njit(cache=True)
+def row_dot(A, i, x):
+    """Row i of A times x, summed from 0.0 in column order: entry i of :func:`matvec`.
+
+    For kernels that need A x one entry at a time without allocating the vector."""
+    acc = 0.0
+    for p in range(A.shape[1]):
+        acc += A[i, p] * x[p]
+    return acc
+
+
+@njit(cache=True)
 def matvec(A, x):
-    n, k = A.shape
+    """A @ x for small matrices (no BLAS call, no contiguity requirement)."""
+    n = A.shape[0]
     out = np.zeros(n)
     for i in range(n):
-        acc = 0.0
-        for p in range(k):
-            acc += A[i, p] * x[p]
-        out[i] = acc
+        out[i] = row_dot(A, i, x)
     return out
 
 

@@ -15,7 +15,7 @@ import numpy as np
 
 from .._jit import njit
 from ..layout import CHI, CHID, CS, GS, JA, MARG, MS, mat, vec
-from ..projection import matvec
+from ..projection import row_dot
 
 PD, PID, PD_PRECOMPENSATION, PD_PLUS, PD_COMPENSATION, COMPUTED_TORQUE, ADAPTIVE = range(7)
 LAW_IDS = {"pd": PD, "pid": PID, "pd_precompensation": PD_PRECOMPENSATION, "pd_plus": PD_PLUS,
@@ -40,20 +40,20 @@ def pose_errors(buf, off, n, ref, angular, err):
 @njit(cache=True)
 def reference_motion(ref, err, Lam, n, out):
     """Slotine-Li reference motion: out = [chi_dot_r, chi_ddot_r, s] (3n)."""
-    a = matvec(Lam, err[:n])
-    b = matvec(Lam, err[n:2 * n])
+    e = err[:n]
+    ed = err[n:2 * n]
     for i in range(n):
-        out[i] = ref[n + i] + a[i]            # chi_dot_r = chi_dot_d + Lambda e
-        out[n + i] = ref[2 * n + i] + b[i]    # chi_ddot_r = chi_ddot_d + Lambda e_dot
-        out[2 * n + i] = err[n + i] + a[i]    # s = e_dot + Lambda e
+        a = row_dot(Lam, i, e)
+        out[i] = ref[n + i] + a                            # chi_dot_r = chi_dot_d + Lambda e
+        out[n + i] = ref[2 * n + i] + row_dot(Lam, i, ed)  # chi_ddot_r = chi_ddot_d + Lambda e_dot
+        out[2 * n + i] = err[n + i] + a                    # s = e_dot + Lambda e
 
 
 @njit(cache=True)
 def _mv_add(A, x, out, scale):
     """out += scale * A x."""
-    y = matvec(A, x)
     for i in range(out.shape[0]):
-        out[i] += scale * y[i]
+        out[i] += scale * row_dot(A, i, x)
 
 
 @njit(cache=True)
@@ -115,9 +115,9 @@ def control_step(law, buf, off, n, dbuf, Y, ref, err, K, Gamma, z, zlim, theta, 
     JAm = mat(buf, off, JA, n, n)
     finite = True
     any_sat = False
-    tau = matvec(JAm.T, F)                   # tau = J_A^T F
+    JAT = JAm.T
     for i in range(n):
-        acc = tau[i]
+        acc = row_dot(JAT, i, F)             # tau = J_A^T F
         if not math.isfinite(acc):
             finite = False
         lim = effort_limit[i]
@@ -148,11 +148,14 @@ def control_step(law, buf, off, n, dbuf, Y, ref, err, K, Gamma, z, zlim, theta, 
     elif law == ADAPTIVE:
         p = theta.shape[0]
         s = rm[2 * n:3 * n]
-        GYs = matvec(Gamma, matvec(Y.T, s))     # Gamma Y^T s
+        YT = Y.T
+        YTs = np.zeros(p)
+        for k in range(p):
+            YTs[k] = row_dot(YT, k, s)
         ok = True
         new = np.zeros(p)
         for k in range(p):
-            v = theta[k] + dt * GYs[k]
+            v = theta[k] + dt * row_dot(Gamma, k, YTs)
             if not math.isfinite(v):
                 ok = False
             new[k] = min(max(v, th_min[k]), th_max[k])

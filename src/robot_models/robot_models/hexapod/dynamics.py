@@ -31,7 +31,7 @@ from .._jit import njit
 from ..base import BAD_INPUT
 from ..friction import friction_kernel
 from ..layout import RHO, RHOD, SD, SS, mat, vec
-from ..projection import inverse_small, matvec, solve_small
+from ..projection import inverse_small, row_dot, solve_small
 from ..util import coulomb_sign
 from ..util import finite as _finite
 from .kinematics import (_SQ3, _XR, OK, SINGULAR, _constraint_jacobian, _cross, _dk_solve, _leg_buffers, _leg_rates,
@@ -273,7 +273,9 @@ def regressor_kernel(buf, off, chid_r, chidd_r, aux, coulomb_eps):
     for r in range(9):
         for c in range(6):
             a[r] += S[r, c] * chidd_r[c] + Sd[r, c] * chid_r[c]
-    v = matvec(S, chid_r)
+    v = np.zeros(9)
+    for r in range(9):
+        v[r] = row_dot(S, r, chid_r)
     pk = aux.copy()
     for k in range(LIN_PARAMS.shape[0]):
         for j in range(LIN_PARAMS.shape[0]):
@@ -330,7 +332,8 @@ def accel_kernel(q, qd, tau, sim_aux):
     rhod = np.empty(9)
     for c in range(6):
         rhod[c] = qd[c]
-    rhod[6:] = matvec(JR, qd)
+    for r in range(3):
+        rhod[6 + r] = row_dot(JR, r, qd)
     Pd = np.empty((3, 3))
     JPd = np.empty((3, 3, 3))
     rs = np.empty((3, 4))

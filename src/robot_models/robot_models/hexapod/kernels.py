@@ -15,7 +15,7 @@ import numpy as np
 from .._jit import njit
 from ..base import BAD_INPUT
 from ..layout import CHI, CHID, CS, GS, JA as JA_, JAI, MARG, MS, Q, QD, RHO, RHOD, SD, SS, make_offsets, mat, vec
-from ..projection import inverse_small, matvec, project
+from ..projection import inverse_small, project, row_dot
 from ..util import finite as _finite
 from .dynamics import _dynamics
 from .kinematics import (_SQ3, _XR, NUMERICAL_FLOOR, OK, SINGULAR, _constraint_jacobian, _cross, _dk_solve, _euler_zyx,
@@ -176,11 +176,13 @@ def _fill(q, phi, chi_in, qd_in, chid_in, p, out):
     if vel_is_joint:
         for r in range(6):
             qd[r] = vel[r]
-        chid[:] = matvec(JA, qd)
+        for r in range(6):
+            chid[r] = row_dot(JA, r, qd)
     else:
         for r in range(6):
             chid[r] = vel[r]
-    rhod[:] = matvec(S, chid)
+    for r in range(9):
+        rhod[r] = row_dot(S, r, chid)
     if vel_is_joint:
         for r in range(6):
             rhod[r] = qd[r]
