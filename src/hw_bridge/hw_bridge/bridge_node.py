@@ -41,7 +41,7 @@ from std_srvs.srv import Trigger
 
 from robot_models.base import ConfigError
 from robot_models.description import load_description
-from robot_models.signal_chain import SignalChain
+from robot_models.simulation.signal_chain import SignalChain
 from ros_plumbing import bridge_state
 from ros_plumbing.cdr import JointStateWriter, locate_float64_multiarray
 from ros_plumbing.messages import STAMP_WORDS, Rejection, check_stamp, check_words, effort_codec, joint_state

@@ -1,4 +1,4 @@
-"""Tests of the serial arms (issue 6): Serial2R (seed 000) with its closed phase, Teachbot (seed 002).
+"""Tests of the serial arms (issue 6): Serial2R (Campos-Caldera et al. 2017) with its closed phase, Teachbot (Ramírez Arias & Rubiano Fonseca 2012).
 
 Layers: round trips and finite differences on the kinematics; structural properties
 of the dynamics (SPD, skew symmetry, energy); the absolute-angle formulation of the
@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 
 from robot_models.base import ConfigError, ModelInputError
-from robot_models.controllers import Reference, make_controller
+from robot_models.control import Reference, make_controller
 from robot_models.description import load_description
-from robot_models.engine import rk4_stepper
+from robot_models.integrators import rk4_stepper
 from robot_models.serial_arms import (ClosedChain, GraspTask, Serial2R, Serial2RParams, Teachbot,
                                       TeachbotParams, simulate_grasp)
 from robot_models.simulation import Plant, run_closed_loop
