@@ -20,7 +20,7 @@ from .base import ConfigError, RobotModel
 from .signal_chain import ActuatorSpec, DaqSpec, SignalChain
 
 _TOP_KEYS = {"robot", "model", "kinematics", "actuators", "daq", "signal_processing",
-             "simulation", "trajectory", "controllers", "geometry", "inertia"}
+             "simulation", "trajectory", "controllers", "geometry", "inertia", "protection"}
 
 
 def _model_factories():
@@ -90,6 +90,7 @@ class RobotDescription:
     velocity_filter_hz: float
     joint_limits: tuple[np.ndarray, np.ndarray] | None
     raw: dict = field(repr=False, default_factory=dict)
+    protection: "Protection | None" = None
 
     def gains_for(self, controller: str) -> dict:
         if controller not in self.gains:
@@ -110,6 +111,62 @@ def _vec(value, n, where):
     if arr.shape != (n,) or not np.all(np.isfinite(arr)):
         raise ConfigError(f"{where}: expected {n} finite numbers, got {value!r}")
     return arr
+
+
+@dataclass(frozen=True)
+class Protection:
+    """The ``protection`` section: the mechanism's limits the bridge enforces by itself
+    (hw_bridge.protection), whatever the controller commands.  Arrays are (n,), in the
+    joints' units (rad or m, /s); ``singularity_guard`` None: no singularity check."""
+
+    velocity_limit: np.ndarray
+    position_margin: np.ndarray
+    singularity_guard: float | None
+    brake: str                      # "damping" (-brake_damping q_dot + gravity, saturated) or "zero"
+    brake_damping: np.ndarray | None
+    rest_velocity: np.ndarray
+    brake_time: float
+    hold: bool = False              # at rest, keep the brake on (gravity) instead of zero output
+
+
+_PROTECTION_KEYS = {"velocity_limit", "position_margin", "singularity_guard", "brake", "brake_damping",
+                    "rest_velocity", "brake_time", "hold"}
+
+
+def _protection(p, n: int) -> Protection:
+    if not isinstance(p, dict):
+        raise ConfigError(f"protection: must be a mapping, got {p!r}")
+    unknown = set(p) - _PROTECTION_KEYS
+    if unknown:
+        raise ConfigError(f"protection: unknown keys {sorted(unknown)} (expected {sorted(_PROTECTION_KEYS)})")
+
+    def positive(key, required=True, allow_zero=False):
+        if key not in p:
+            if required:
+                raise ConfigError(f"protection.{key}: missing")
+            return None
+        a = _vec(p[key], n, f"protection.{key}")
+        if np.any(a < 0) or (not allow_zero and np.any(a == 0)):
+            raise ConfigError(f"protection.{key}: must be {'>= 0' if allow_zero else '> 0'}, got {p[key]!r}")
+        return a
+
+    guard = p.get("singularity_guard")
+    if guard is not None and not (isinstance(guard, (int, float)) and 0.0 < guard < 1.0):
+        raise ConfigError(f"protection.singularity_guard: must be in (0, 1), got {guard!r}")
+    brake = p.get("brake", "damping")
+    if brake not in ("damping", "zero"):
+        raise ConfigError(f"protection.brake: must be 'damping' or 'zero', got {brake!r}")
+    damping = positive("brake_damping", required=brake == "damping")
+    brake_time = p.get("brake_time", 0.5)
+    if not (isinstance(brake_time, (int, float)) and 0.0 < brake_time <= 10.0):
+        raise ConfigError(f"protection.brake_time: must be in (0, 10] s, got {brake_time!r}")
+    hold = p.get("hold", False)
+    if not isinstance(hold, bool) or (hold and brake != "damping"):
+        raise ConfigError(f"protection.hold: must be true or false (true needs brake: damping), got {hold!r}")
+    return Protection(velocity_limit=positive("velocity_limit"), position_margin=positive("position_margin",
+                      allow_zero=True), singularity_guard=None if guard is None else float(guard), brake=brake,
+                      brake_damping=damping, rest_velocity=positive("rest_velocity"), brake_time=float(brake_time),
+                      hold=hold)
 
 
 def load_description(name_or_path: str = "fivebar", overrides: dict | None = None) -> RobotDescription:
@@ -160,9 +217,11 @@ def load_description(name_or_path: str = "fivebar", overrides: dict | None = Non
         limits = (lo, hi)
         model.joint_limits = limits
 
+    protection = None if data.get("protection") is None else _protection(data["protection"], n)
+
     gains = data.get("controllers") or {}
     if not isinstance(gains, dict):
         raise ConfigError("controllers: must be a mapping controller -> gains")
     return RobotDescription(name=name, model=model, chain=chain, gains=gains, simulation=sim,
                             trajectory=dict(data.get("trajectory") or {}),
-                            velocity_filter_hz=vf, joint_limits=limits, raw=data)
+                            velocity_filter_hz=vf, joint_limits=limits, raw=data, protection=protection)

@@ -36,6 +36,16 @@ kinematics:
     lower: [-1.2, 0.4]      # (the trajectory of 4.7 spans q1 in [-0.27, 0.49], q2 in [0.91, 1.57])
     upper: [1.6, 3.0]
 
+protection:                 # enforced by the bridge whatever the controller commands (hw_bridge.protection)
+  velocity_limit: [4.0, 4.0]      # rad/s. ASSUMPTION: 7.5x the thesis trajectory's fastest joint (0.53 rad/s)
+  position_margin: [0.02, 0.02]   # rad: the predicted stop stays this far inside kinematics.joint_limits. ASSUMPTION
+  singularity_guard: 0.05         # smallest |sin beta_i|, |sin(theta2 - theta1)| at the predicted stop. ASSUMPTION (= singularity_stop)
+  brake: damping                  # -brake_damping q_dot (+ gravity: none in this horizontal plane), saturated; zero: zero output at once
+  brake_damping: [0.5, 0.5]       # N*m*s/rad. ASSUMPTION: damping ratio ~0.5 through the 40 Hz velocity filter
+  rest_velocity: [0.2, 0.2]       # rad/s on every joint for 20 samples: at rest, the brake ends (zero, e-stop latched)
+  brake_time: 0.5                 # s: the brake ends after this long at the latest
+  hold: false                     # at rest: zero output and the DAQ's e-stop (nothing pulls the links)
+
 actuators:                  # one entry per active joint, in joint order
   - joint: q1
     kind: revolute

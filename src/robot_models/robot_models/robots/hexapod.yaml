@@ -48,6 +48,18 @@ kinematics:
     lower: [0.03, 0.03, 0.03, 0.03, 0.03, 0.03]
     upper: [0.40, 0.40, 0.40, 0.40, 0.40, 0.40]
 
+protection:                 # enforced by the bridge whatever the controller commands (hw_bridge.protection)
+  velocity_limit: [0.3, 0.3, 0.3, 0.3, 0.3, 0.3]        # m/s. ASSUMPTION: 1800 rpm on the 10 mm lead, 6.5x the thesis trajectory's fastest rail
+  position_margin: [0.005, 0.005, 0.005, 0.005, 0.005, 0.005]   # m inside kinematics.joint_limits. ASSUMPTION
+  singularity_guard: 0.05   # smallest cos_mu, inv_cond_JA, inv_cond_Dphi at the predicted stop (half the trajectory margin). ASSUMPTION
+  brake: damping            # -brake_damping q_dot + the model's gravity (saturated at effort_limit)
+  brake_damping: [2000, 2000, 2000, 2000, 2000, 2000]   # N*s/m. ASSUMPTION: damping ratio ~0.7 on the ~13 kg rail inertia, 50 Hz filter
+  rest_velocity: [0.005, 0.005, 0.005, 0.005, 0.005, 0.005]   # m/s on every rail for 20 samples: at rest
+  brake_time: 0.5           # s: not at rest by then: the fault says so (the brake stays on: hold)
+  hold: true                # at rest the brake stays on until enable / estop: with zero output the platform
+                            # falls (near the workspace edge gravity loads a rail with up to ~300 N, the
+                            # rails' Coulomb friction holds 8 N; the lead screws are back-drivable: ASSUMPTION)
+
 actuators:                  # one entry per rail, in joint order; effort in N
   - &rail
     joint: q0

@@ -29,6 +29,16 @@ kinematics:
     lower: [-0.5, -2.9]
     upper: [2.8, -0.1]
 
+protection:                 # enforced by the bridge whatever the controller commands (hw_bridge.protection)
+  velocity_limit: [4.0, 4.0]      # rad/s. ASSUMPTION: ~4x the trajectory's fastest joint (1.05 rad/s)
+  position_margin: [0.05, 0.05]   # rad inside kinematics.joint_limits. ASSUMPTION
+  # no singularity_guard: an open chain; the joint limits keep |sin q2| >= 0.1
+  brake: damping                  # -brake_damping q_dot + the model's gravity (saturated at effort_limit)
+  brake_damping: [30.0, 30.0]     # N*m*s/rad. ASSUMPTION: damping ratio ~0.7 through the 40 Hz filter
+  rest_velocity: [0.05, 0.05]     # rad/s on every joint for 20 samples: at rest
+  brake_time: 0.5                 # s
+  hold: true                      # a vertical arm falls with zero output: the brake holds it until enable / estop
+
 actuators:                  # one entry per motor, in joint order
   - joint: shoulder
     kind: revolute

@@ -33,6 +33,16 @@ kinematics:
     lower: [-2.6, -0.6, -2.7]
     upper: [2.6, 2.6, 2.7]
 
+protection:                 # enforced by the bridge whatever the controller commands (hw_bridge.protection)
+  velocity_limit: [2.0, 2.0, 2.0]       # rad/s. ASSUMPTION: 7x the trajectory's fastest joint (0.28 rad/s)
+  position_margin: [0.05, 0.05, 0.05]   # rad inside kinematics.joint_limits. ASSUMPTION
+  # no singularity_guard: an open chain (its measures bound the workspace, not the mechanism)
+  brake: damping                        # -brake_damping q_dot + the model's gravity (saturated at effort_limit)
+  brake_damping: [1.0, 1.0, 1.0]        # N*m*s/rad. ASSUMPTION: damping ratio ~0.7 through the 40 Hz filter
+  rest_velocity: [0.1, 0.1, 0.1]        # rad/s on every joint for 20 samples: at rest
+  brake_time: 0.5                       # s
+  hold: true                            # the arm falls with zero output: the brake holds it until enable / estop
+
 actuators:
   - joint: theta1
     kind: revolute
