@@ -8,6 +8,14 @@
   (stale, from the future, duplicates; lockstep: exactly ``t_k``), efforts beyond
   ``effort_limit`` are saturated, efforts pushing a joint further beyond its limit
   are zeroed - each counted;
+* the mechanism's protection, whatever the controller commands: every sample the
+  ``guard`` (:class:`hw_bridge.protection.MechanismGuard`) checks the measured q,
+  q_dot against the velocity, position and singularity limits of the description; a
+  violation while enabled is a fault naming the limit, with the damping brake applied
+  from fresh measurements until the mechanism is at rest (or zero output at once);
+* ``enable`` succeeds only when the bridge will apply commands: no interlock (the
+  node's: a second ``effort_command`` publisher), no protection limit violated, and
+  the DAQ answered the enable with state ``enabled``;
 * the feedback path: encoder counts (minus the calibration offset, across the 2^24
   wrap) -> joint position -> filtered-difference velocity, with the arithmetic of
   :mod:`robot_models.signal_chain`;
@@ -40,6 +48,7 @@ from ros_plumbing.rt import name_thread, reduce_timer_slack, set_realtime_priori
 from ros_plumbing.stats import RollingStats
 
 from . import protocol as P
+from .protection import REST_SAMPLES
 from .protocol import AxisLayout, ProtocolError
 from .scalar_chain import ScalarChain, ScalarDecoder, ScalarVelocity
 from .transport import Transport, TransportError
@@ -62,6 +71,10 @@ REJECT_REASONS = ("length", "nonfinite", "layout", "stamp", "stale", "future", "
 
 
 APPLYING_WINDOW = 5    # samples: the loop is "closed" while one of the last 5 commands was applied
+#: the protection's verdict must be this many samples old at most for an enable
+GUARD_FRESH_SAMPLES = 10
+#: braking without feedback for this many samples ends the brake (zero output)
+BRAKE_FEEDBACK_GAP = 10
 
 
 class BridgeConfigError(ValueError):
@@ -97,6 +110,8 @@ class BridgeConfig:
     feedback_timeout: float | None = None      # realtime: after the deadline; default 0.95 dt
     realtime_priority: int = 0             # SCHED_FIFO priority of the loop thread, 0 = normal
     stats_window: int = 4096
+    guard: object | None = None            # hw_bridge.protection.MechanismGuard (None: no protection)
+    enable_timeout: float = 0.5            # wait this long for the DAQ to answer an enable
 
     def validate(self) -> None:
         n = self.chain.n
@@ -110,7 +125,8 @@ class BridgeConfig:
             raise BridgeConfigError(f"calibration.encoder_offset: expected {n} counts in [0, 2^{self.chain.daq.encoder_bits})")
         self.encoder_offset = off.astype(np.int64)
         for name, lo, hi in (("dt", 1e-4, 0.06), ("command_timeout", 1e-4, 60.0),
-                             ("lockstep_timeout", 1e-3, 3600.0), ("startup_timeout", 0.0, 60.0)):
+                             ("lockstep_timeout", 1e-3, 3600.0), ("startup_timeout", 0.0, 60.0),
+                             ("enable_timeout", 1e-3, 60.0)):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and lo <= v <= hi):
                 raise BridgeConfigError(f"{name}: must be in [{lo}, {hi}], got {v!r}")
@@ -246,6 +262,11 @@ class BridgeCore:
         self._hb_counter = 0
         self._consecutive_missing = 0
         self._epoch = 0                            # counts the enables (link_state)
+        self._guard = config.guard
+        self._violation = ""                       # the guard's verdict on sample _violation_k
+        self._violation_k: int | None = None
+        self._brake: dict | None = None            # while braking after a protection trip
+        self._interlocks: dict[str, str] = {}      # name -> reason: no enable while any is set
         self._inflight: dict[int, tuple[list, list]] = {}   # sample -> (frames, codes applied)
         # feedback and command paths: robot_models.signal_chain's arithmetic on Python
         # numbers (hw_bridge.scalar_chain: cheaper than numpy calls at a few axes)
@@ -279,7 +300,8 @@ class BridgeCore:
             "commands_received", "commands_applied", "commands_rejected", "commands_saturated",
             "commands_ignored_state", "lockstep_ignored", "lockstep_timeouts", "timeouts", "resumes",
             "limit_clamps", "estops", "faults", "malformed_frames", "unknown_frames", "bus_errors",
-            "device_errors", "current_limited_samples", "command_sets_sent", "internal_errors")}
+            "device_errors", "current_limited_samples", "command_sets_sent", "internal_errors",
+            "protection_trips", "brake_samples", "interlock_faults", "enables_refused")}
         self.rejected = {k: 0 for k in REJECT_REASONS}
         self._t_started = None
         self._auto_enable_pending = False
@@ -337,8 +359,7 @@ class BridgeCore:
         with self._lock:
             self._held_effort = None
             self._send_set(self._zero_codes, self._held_seq, fault_on_error=False)
-            self._send(P.CONTROL.frame([0, int(self.cfg.lockstep), int(self.cfg.fd), self.n, self.period_us]),
-                       fault_on_error=False)
+            self._send(self._control(0), fault_on_error=False)
             self.state = DISABLED
             self.reason = "shut down"
             self._running = False
@@ -425,15 +446,47 @@ class BridgeCore:
             self._reject(kind, reason)
 
     def enable(self) -> tuple[bool, str]:
-        """Leave disabled/timeout/estop/fault; commands stamped before this call are ignored."""
+        """Leave disabled/timeout/estop/fault; commands stamped before this call are ignored.
+
+        (True, ...) only when the bridge will apply commands: nothing blocks it
+        (:meth:`_enable_blocked`) and the DAQ answered CONTROL(enable) with state
+        ``enabled`` within ``enable_timeout``; else (False, why) and the state is kept."""
         with self._lock:
             if not self._running:
                 return False, "bridge not running"
             if self.state == ENABLED:
                 return True, "already enabled"
+            why = self._enable_blocked()
+            if why:
+                return self._refuse(why)
             was = STATE_NAMES[self.state]
-            ok = self._enable_locked()
-            return ok, (f"enabled (was {was})" if ok else f"enable failed: {self.reason}")
+            status0, errors0, faults0 = self.device_status, self.c["device_errors"], self.c["faults"]
+            if not self._send(self._control(1)):
+                return self._refuse(self.reason)
+        why = self._await_daq_enabled(status0, errors0)
+        with self._lock:
+            if not why and self.c["faults"] != faults0:
+                why = self.reason
+            why = why or self._enable_blocked()
+            if why:
+                self._send(self._control(0), fault_on_error=False)
+                return self._refuse(why)
+            if self.state != ENABLED:
+                self._enable_locked(send=False)
+            return True, f"enabled (was {was})"
+
+    def set_interlock(self, name: str, reason: str) -> None:
+        """An outside condition that forbids enabling while ``reason`` is not empty, and
+        faults the bridge (zero output) if it is enabled when set (the node's: more than
+        one publisher on ``effort_command``); ``reason`` '' clears it."""
+        with self._lock:
+            if not reason:
+                self._interlocks.pop(name, None)
+                return
+            self._interlocks[name] = reason
+            if self.state in (ENABLED, TIMEOUT):
+                self.c["interlock_faults"] += 1
+                self._fault(reason)
 
     def estop(self) -> tuple[bool, str]:
         """Latch zero output until :meth:`enable`."""
@@ -445,6 +498,58 @@ class BridgeCore:
             if self.state != ESTOP:
                 self._set_state(ESTOP, "estop: zero output latched until enable", level=logging.WARNING)
             return True, "e-stop latched: zero output until enable"
+
+    def _enable_blocked(self, need_sample: bool = True) -> str:
+        """Why the bridge must not enable now ('' when nothing forbids it)."""
+        if self._interlocks:
+            return "; ".join(self._interlocks.values())
+        b = self._braking()
+        if b is not None and not b["holding"]:
+            return f"braking after \"{b['why']}\": wait until the mechanism is at rest"
+        if self.transport.state == "error":
+            return "the CAN interface reports its error state"
+        if not self.device_seen.is_set():
+            return f"the DAQ has not answered on {self.transport.name} since start-up"
+        if self._guard is not None:
+            if self._violation_k is None or self._k - self._violation_k > GUARD_FRESH_SAMPLES:
+                if need_sample or self._violation_k is not None:
+                    return "no recent feedback from the DAQ to check the protection limits against"
+            elif self._violation:
+                return f"protection: {self._violation}"
+        return ""
+
+    def _refuse(self, why: str) -> tuple[bool, str]:
+        self.c["enables_refused"] += 1
+        return False, f"enable refused: {why}"
+
+    def _await_daq_enabled(self, status0, errors0) -> str:
+        """After CONTROL(enable=1): '' once a DEVICE_STATUS newer than ``status0`` says
+        ``enabled``, else why not (a DEVICE_ERROR, another state, no answer).  Waits on
+        real time; reads the bus itself when no loop thread does (tests, run_loop=False)."""
+        timeout = self.cfg.enable_timeout
+        deadline = time.monotonic() + timeout
+        reader = self._thread is not None and self._thread.is_alive()
+        while True:
+            with self._lock:
+                answered = self.device_status is not status0
+                if answered and self.device_state == P.DEV_ENABLED:
+                    return ""
+                if self.c["device_errors"] != errors0:
+                    return f"the DAQ answered with an error: {self.last_device_error}"
+            if time.monotonic() >= deadline:
+                break
+            if reader:
+                time.sleep(0.002)
+            else:
+                self._drain(0.005)
+        state = P.DEVICE_STATE_NAMES.get(self.device_state, "unknown")
+        if answered:
+            return f"the DAQ stayed in state {state}" + (
+                f" (last error: {self.last_device_error})" if self.last_device_error else "")
+        return f"no answer from the DAQ on {self.transport.name} within {timeout} s"
+
+    def _control(self, enable: int):
+        return P.CONTROL.frame([enable, int(self.cfg.lockstep), int(self.cfg.fd), self.n, self.period_us])
 
     def link_state(self) -> dict:
         """What the other nodes need to know (ros_plumbing.bridge_state): the state, the
@@ -488,7 +593,11 @@ class BridgeCore:
                    "device": dict(self.device_status,
                                   state=P.DEVICE_STATE_NAMES.get(self.device_state, "unknown"),
                                   last_error=self.last_device_error),
-                   "mode": "lockstep" if self.cfg.lockstep else "realtime", "scheduling": self.scheduling}
+                   "mode": "lockstep" if self.cfg.lockstep else "realtime", "scheduling": self.scheduling,
+                   "protection": None if self._guard is None else dict(
+                       self._guard.summary(), violation=self._violation,
+                       brake="" if self._brake is None else "holding" if self._brake["holding"] else "braking"),
+                   "interlocks": dict(self._interlocks)}
         return out
 
     # ================================================================ internals
@@ -559,11 +668,12 @@ class BridgeCore:
     def _zero_output(self):
         self._send_set(self._zero_codes, self._held_seq, fault_on_error=False)
 
-    def _enable_locked(self, before_sync: bool = False) -> bool:
+    def _enable_locked(self, before_sync: bool = False, send: bool = True) -> bool:
         """Enable now.  Commands computed from samples measured before the enable are
         ignored: from sample k + 1 when the last SYNC sent was k, or from k itself when
-        called before SYNC(k) (``before_sync``, the loop's auto-enable)."""
-        if not self._send(P.CONTROL.frame([1, int(self.cfg.lockstep), int(self.cfg.fd), self.n, self.period_us])):
+        called before SYNC(k) (``before_sync``, the loop's auto-enable).  ``send``
+        False: the CONTROL frame went out already (:meth:`enable`)."""
+        if send and not self._send(self._control(1)):
             return False
         self._held_effort = None
         self._last_cmd_stamp = None
@@ -589,7 +699,16 @@ class BridgeCore:
     def _hold_codes(self) -> list:
         """The keep-alive set: the held command if fresh (through the joint-limit clamp of
         now and the quantisation), else zeros.  Recomputed only when the command or the
-        joints' limit state changed since the last time."""
+        joints' limit state changed since the last time.  While braking: the brake of the
+        last sample (zeros when it is older than two samples; the brake ends when no
+        feedback came for BRAKE_FEEDBACK_GAP samples)."""
+        b = self._braking()
+        if b is not None:
+            if b["k"] >= self._k - 2:
+                return b["codes"]
+            if self._k - b["k"] > BRAKE_FEEDBACK_GAP:
+                self._end_brake(f"no feedback for {self._k - b['k']} samples while braking")
+            return self._zero_codes
         if self.state == ENABLED and self._held_effort is not None:
             held, beyond, codes, clamped = self._hold_cache
             if held is not self._held_effort or beyond is not self._beyond:
@@ -688,7 +807,13 @@ class BridgeCore:
         if self._auto_enable_pending and (self.cfg.lockstep or self._k_last_published is not None):
             self._auto_enable_pending = False
             if self.state == DISABLED:
-                self._enable_locked(before_sync=True)
+                why = self._enable_blocked(need_sample=False)
+                if why:
+                    self.c["enables_refused"] += 1
+                    self.reason = f"auto_enable refused: {why}; call the enable service"
+                    self._event(logging.WARNING, self.reason)
+                else:
+                    self._enable_locked(before_sync=True)
         if self.state == ENABLED and not self.cfg.lockstep:
             ref = self._last_cmd_mono if self._last_cmd_mono is not None else self._enable_mono
             if now - ref > self._timeout_ns:
@@ -830,8 +955,70 @@ class BridgeCore:
                 and k > self._enable_k + ENABLE_GRACE_SAMPLES):
             self._fault(f"the DAQ reports state {P.DEVICE_STATE_NAMES.get(dev_state, dev_state)} "
                         "while the bridge is enabled")
+        if self._guard is not None:
+            self._protect(k, q, v)
         self.c["samples"] += 1
         return Sample(k, self._stamp(k), q, v, effort, dev_state, ilim)
+
+    # ------------------------------------------------------------ protection
+    def _protect(self, k: int, q: list, v: list) -> None:
+        """The guard's check of sample k (under the lock): a violation while enabled (or
+        timed out) trips the protection; while braking, the brake of this sample."""
+        why = self._guard.check(k, q, v)
+        self._violation, self._violation_k = why, k
+        if self._braking() is not None:
+            self._brake_step(k, v)
+        elif why and self.state in (ENABLED, TIMEOUT):
+            self.c["protection_trips"] += 1
+            if self._guard.damping is None:          # protection.brake: zero
+                self._fault(f"protection: {why}; zero output")
+                return
+            self.c["faults"] += 1
+            self._held_effort = None
+            self._set_state(FAULT, f"protection: {why}; braking", level=logging.ERROR)
+            self._brake = {"k0": k, "k": k, "codes": self._zero_codes, "rest": 0, "why": why,
+                           "faults": self.c["faults"], "holding": False}
+            self._brake_step(k, v)
+
+    def _brake_step(self, k: int, v: list) -> None:
+        """The damping brake from the velocity of sample k, until at rest or brake_time;
+        then zero output, or with ``protection.hold`` the brake stays on (holding)."""
+        b = self._brake
+        g = self._guard
+        b["rest"] = b["rest"] + 1 if g.at_rest(v) else 0
+        elapsed = (k - b["k0"]) * self.cfg.dt
+        if not b["holding"] and (b["rest"] >= REST_SAMPLES or elapsed >= g.spec.brake_time):
+            outcome = (f"braked to rest in {elapsed:.3f} s" if b["rest"] >= REST_SAMPLES else
+                       f"not at rest after braking for brake_time {g.spec.brake_time} s")
+            if not g.spec.hold:
+                self._end_brake(outcome)
+                return
+            b["holding"] = True
+            self._set_state(FAULT, f"protection: {b['why']}; {outcome}, holding (protection.hold) until "
+                                   "enable or estop", level=logging.ERROR)
+        codes, _ = self.sc.command(g.brake_effort(v))
+        b["k"], b["codes"] = k, codes
+        self.c["brake_samples"] += 1
+        self._send_set(codes, self._held_seq)
+
+    def _braking(self) -> dict | None:
+        """The brake in progress, if nothing took over since the trip (an e-stop, an
+        enable, another fault: the brake is then dropped)."""
+        b = self._brake
+        if b is not None and (self.state != FAULT or self.c["faults"] != b["faults"]):
+            self._brake = b = None
+        return b
+
+    def _brake_active(self) -> bool:
+        """Braking to rest (not yet holding): the lockstep loop does not wait for commands."""
+        b = self._brake
+        return b is not None and not b["holding"]
+
+    def _end_brake(self, outcome: str) -> None:
+        """Zero output and the DAQ's e-stop latched: the trip's fault, with how the brake ended."""
+        b, self._brake = self._brake, None
+        self._fault(f"protection: {b['why']}; {outcome}, zero output")
+        self.c["faults"] -= 1                   # the trip's fault, counted at the trip
 
     def _publish(self, sample: Sample) -> None:
         self._published_mono = self._clock()
@@ -912,6 +1099,18 @@ class BridgeCore:
             self._publish(sample)
         return (done[-1] if done and done[-1].k == k else None), waited
 
+    def _wait_command(self, timeout: float) -> bool:
+        """Lockstep: wait up to ``timeout`` for the command of the sample; the frames that
+        arrive meanwhile (the DAQ's answer to an enable, its errors) are read every 5 ms."""
+        deadline = time.monotonic() + timeout
+        while True:
+            rem = deadline - time.monotonic()
+            if self._cmd_event.wait(min(max(rem, 0.0), 0.005)):
+                return True
+            if rem <= 0.005 or self._stop.is_set():
+                return False
+            self._drain(0.0)
+
     def _run_lockstep(self):
         self._setup_thread()
         timeout_ns = int(self.cfg.lockstep_timeout * 1e9)
@@ -936,8 +1135,8 @@ class BridgeCore:
             self.cpu_stats.add((time.thread_time_ns() - cpu0) / 1e3)
             # wait for the command of sample k; until the first command ever arrives,
             # hold sample 0 and re-publish it (the run starts when the controller is up)
-            while not self._stop.is_set():
-                if self._cmd_event.wait(self.cfg.lockstep_timeout):
+            while not self._stop.is_set() and not self._brake_active():   # braking: nothing to wait for
+                if self._wait_command(self.cfg.lockstep_timeout):
                     break
                 with self._lock:
                     if self._cmd_for_k:

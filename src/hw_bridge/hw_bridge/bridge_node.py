@@ -7,6 +7,11 @@ docs/PROTOCOL.md):
   bridge's loop thread, 1 kHz;
 * subscribes ``effort_command`` (``Float64MultiArray``, stamp in ``data[0:2]``) and
   hands each command to the core, which checks it and sends it on arrival;
+* watches who publishes ``effort_command``: with more than one publisher the enable
+  is refused naming them, and a second one appearing while enabled faults the bridge
+  (one controller drives the robot);
+* protects the mechanism (the description's ``protection`` section, through
+  :class:`hw_bridge.protection.MechanismGuard`, checked by the core every sample);
 * publishes ``/diagnostics`` at ``diagnostics_rate`` Hz;
 * offers the ``enable`` and ``estop`` services (``std_srvs/Trigger``).
 
@@ -22,6 +27,7 @@ from __future__ import annotations
 
 import collections
 import dataclasses
+import time
 import itertools
 import os
 import struct
@@ -30,6 +36,7 @@ import sys
 import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.exceptions import ParameterUninitializedException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -50,11 +57,17 @@ from ros_plumbing.parameters import declare
 from ros_plumbing.rt import raise_other_threads
 from .bridge import FAULT, ESTOP, TIMEOUT, BridgeConfig, BridgeConfigError, BridgeCore
 from .device import DEFAULT_PEAK_TIME, DEFAULT_WATCHDOG, device_from_description
+from .protection import MechanismGuard
 from .simlink import SimLink
 from .transport import Transport, TransportError, open_bus, parse_options
 
 _SIM_CHANNELS = itertools.count()
 _T = Parameter.Type
+#: the interlock the node sets in the core while effort_command has more than one publisher
+PUBLISHERS_INTERLOCK = "effort_command publishers"
+#: the graph is asked for the publishers' names at least this often [s] (and at once when
+#: the number of matched publishers changes)
+PUBLISHER_RECHECK = 1.0
 
 
 class BridgeNode(Node):
@@ -144,6 +157,13 @@ class BridgeNode(Node):
         self._declare("joint_limits.upper", _T.DOUBLE_ARRAY, "Upper joint limits [rad|m] (default: description)")
         self._declare("effort_limits", _T.DOUBLE_ARRAY, "Software effort limits [N*m|N]: commands are saturated "
                       "to these (default: actuators[].effort_limit)")
+        self._declare("protection.velocity_limit", _T.DOUBLE_ARRAY, "Joint velocity beyond which the bridge "
+                      "brakes and faults [rad/s|m/s] (default: the description's protection.velocity_limit)")
+        self._declare("protection.position_margin", _T.DOUBLE_ARRAY, "The predicted stop must stay this far "
+                      "inside the joint limits [rad|m] (default: the description's protection.position_margin)")
+        guard_param = self._declare("protection.singularity_guard", _T.DOUBLE, "Smallest singularity measure "
+                                    "allowed at the predicted stop (default: the description's "
+                                    "protection.singularity_guard)", lo=0.0, hi=0.99)
         self._declare("calibration.counts_per_rev", _T.INTEGER_ARRAY, "Encoder counts per motor revolution "
                       "after quadrature x4 (default: description)")
         self._declare("calibration.encoder_sign", _T.INTEGER_ARRAY, "+1/-1 per axis (default: description)")
@@ -220,6 +240,19 @@ class BridgeNode(Node):
                 raise NodeConfigError(f"joint_limits.lower: must be < joint_limits.upper, got {lower.tolist()} "
                                       f"and {upper.tolist()}")
             limits = (lower, upper)
+        if desc.protection is None:
+            raise NodeConfigError(f"robot: {robot!r} has no protection section (the bridge enforces the "
+                                  "mechanism's limits from it)")
+        overrides = {k: self._array(f"protection.{k}", n, names, positive=k == "velocity_limit", lo=0.0,
+                                    hi=np.inf) for k in ("velocity_limit", "position_margin")}
+        overrides = {k: v for k, v in overrides.items() if v is not None}
+        if guard_param is not None:
+            overrides["singularity_guard"] = float(guard_param) if guard_param > 0 else None
+        protection = dataclasses.replace(desc.protection, **overrides)
+        try:
+            guard = MechanismGuard(model, protection, chain, limits, 1e-3)
+        except ValueError as exc:
+            raise NodeConfigError(str(exc)) from None
         q0 = self._array("sim.initial_q", n, names)
         if auto_enable is None:
             auto_enable = backend == "sim"
@@ -238,7 +271,8 @@ class BridgeNode(Node):
                            joint_limits=limits, encoder_offset=offset, command_timeout=command_timeout,
                            lockstep_timeout=lockstep_timeout, timeout_latch=timeout_latch,
                            feedback_loss_limit=loss_limit, ignore_unknown_ids=ignore_unknown,
-                           auto_enable=auto_enable, startup_timeout=startup_timeout, realtime_priority=prio)
+                           auto_enable=auto_enable, startup_timeout=startup_timeout, realtime_priority=prio,
+                           guard=guard)
         try:
             cfg.validate()
         except BridgeConfigError as exc:
@@ -289,7 +323,12 @@ class BridgeNode(Node):
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", QoSProfile(depth=10))
         self._n_words = STAMP_WORDS + n
         self._words = struct.Struct(f"<{self._n_words}d")
-        self._sub = self.create_subscription(Float64MultiArray, "effort_command", self._on_command_raw, qos, raw=True)
+        # a publisher matched or lost: look at once who publishes (_check_publishers)
+        self._cmd_publishers = (1, "")            # (count, names) last seen
+        self._publishers_checked = -1e9
+        events = SubscriptionEventCallbacks(matched=lambda info: self._check_publishers(force=True))
+        self._sub = self.create_subscription(Float64MultiArray, "effort_command", self._on_command_raw, qos,
+                                             raw=True, event_callbacks=events)
         self._srv_enable = self.create_service(Trigger, "enable", self._on_enable)
         self._srv_estop = self.create_service(Trigger, "estop", self._on_estop)
         self._diag_timer = self.create_timer(1.0 / diag_rate, self._publish_diagnostics)
@@ -303,6 +342,7 @@ class BridgeNode(Node):
         self._state_pub = self.create_publisher(DiagnosticStatus, bridge_state.TOPIC, bridge_state.qos())
         self._state_last = (None, 0.0)
         self._state_timer = self.create_timer(0.02, self._publish_link_state)
+        self._pub_timer = self.create_timer(0.1, self._check_publishers)
         self.get_logger().info(
             f"{robot} ({n} axes) via {self.hardware_id}, {mode}, {'CAN FD' if fd else 'classic CAN'} layout, "
             f"QoS {'reliable' if self.reliable else 'best effort'}, auto_enable {auto_enable}")
@@ -429,6 +469,40 @@ class BridgeNode(Node):
         except Exception:  # noqa: BLE001 - e.g. the context shutting down under the loop thread
             pass
 
+    def _check_publishers(self, force: bool = False) -> None:
+        """More than one publisher on effort_command: the core's interlock (no enable; a
+        fault if enabled), logged as an ERROR naming them.  The number of matched
+        publishers (cheap) every 0.1 s and on every matched/unmatched event, their
+        names from the ROS graph when it changes or every PUBLISHER_RECHECK s.
+        Subscribers (the recorder, ``ros2 topic echo``) are not publishers."""
+        if self.core is None or not rclpy.ok():
+            return
+        matched = self._sub.get_publisher_count()
+        now = time.monotonic()
+        if not force and matched == self._cmd_publishers[0] and now - self._publishers_checked < PUBLISHER_RECHECK:
+            return
+        self._publishers_checked = now
+        infos = self.get_publishers_info_by_topic(self._sub.topic_name)
+        names = [f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos]
+        if len(set(names)) < len(names):       # the same node name twice: tell them apart by GID
+            names = [f"{nm} (gid {bytes(i.endpoint_gid).hex()[-8:]})" for nm, i in zip(names, infos)]
+        count = max(matched, len(infos))
+        text = ", ".join(sorted(names)) + ("" if count <= len(infos) else
+                                            f" and {count - len(infos)} not yet in the ROS graph")
+        if (count, text) == self._cmd_publishers:
+            return
+        self._cmd_publishers = (count, text)
+        log = self.get_logger()
+        if count > 1:
+            reason = (f"{count} publishers on {self._sub.topic_name}: {text}; one controller must drive the "
+                      "bridge (stop the others)")
+            log.error(reason)
+            self.core.set_interlock(PUBLISHERS_INTERLOCK, reason)
+        else:
+            log.info(f"{self._sub.topic_name}: {count} publisher{'' if count == 1 else 's'}"
+                     f"{': ' + text if text else ''}")
+            self.core.set_interlock(PUBLISHERS_INTERLOCK, "")
+
     def _publish_link_state(self) -> None:
         if self.core is None or not rclpy.ok():
             return
@@ -460,7 +534,8 @@ class BridgeNode(Node):
         st.level = (DiagnosticStatus.ERROR if state == FAULT else
                     DiagnosticStatus.WARN if state in (ESTOP, TIMEOUT) else DiagnosticStatus.OK)
         st.message = f"{snap['state']}: {snap['reason']}"
-        values = diagnostic_values(snap) + [("executor_scheduling", getattr(self, "executor_scheduling", "not set"))]
+        values = diagnostic_values(snap) + [("executor_scheduling", getattr(self, "executor_scheduling", "not set")),
+                                            ("effort_command_publishers", "{}: {}".format(*self._cmd_publishers))]
         st.values = [KeyValue(key=k, value=v) for k, v in values]
         arr = DiagnosticArray()
         arr.header.stamp = self.get_clock().now().to_msg()
@@ -509,6 +584,17 @@ def diagnostic_values(snap: dict) -> list[tuple[str, str]]:
         if k in dev:
             out.append((f"device_{k}", str(dev[k])))
     out.append(("device_last_error", dev.get("last_error", "")))
+    prot = snap.get("protection")
+    if prot is not None:
+        out.append(("protection_violation", prot["violation"]))
+        out.append(("protection_brake", prot["brake"] or "off"))
+        if prot["min_margin"] is not None:
+            out.append(("protection_min_margin", f"{prot['min_margin']:.4g}"))
+        out.append(("protection_max_speed_ratio", f"{prot['max_speed_ratio']:.3g}"))
+        out.append(("protection_max_stop_distance", f"{prot['max_stop_distance']:.4g}"))
+        for q in ("p50", "p99", "max"):
+            out.append((f"protection_check_{q}_us", f"{prot['cost_us'][q]:.1f}"))
+    out.append(("interlocks", "; ".join(snap.get("interlocks", {}).values())))
     return out
 
 

@@ -122,8 +122,10 @@ class Controller(Node):
 
 
 def profile(stamp_ns):
+    """An open-loop effort profile that moves the joints by hundreds of counts and stays
+    below the bridge's protection limits (velocity 4 rad/s: this reaches ~2)."""
     t = stamp_ns * 1e-9
-    return np.array([0.12 * np.sin(2 * np.pi * 2 * t) + 0.04, -0.09 * np.cos(2 * np.pi * 3 * t)])
+    return np.array([0.06 * np.sin(2 * np.pi * 2 * t) + 0.02, -0.045 * np.cos(2 * np.pi * 3 * t)])
 
 
 def test_lockstep_through_dds_reproduces_the_reference_exactly(fivebar):
