@@ -235,6 +235,9 @@ class MechanismGuard:
             xs = stop[i]
             if xs < self.lo[i] or xs > self.hi[i]:
                 lim = lo if xs < self.lo[i] else hi
+                if dist == 0.0:
+                    return (f"joint {self.names[i]} at {_fmt(x)} {self.units[i]}, inside the margin "
+                            f"{self.spec.position_margin[i]:g} of its limit {lim:g}")
                 return (f"joint {self.names[i]} would stop at {_fmt(xs)} {self.units[i]} (at {_fmt(speed)} "
                         f"{self._unit}/s, braking distance {_fmt(dist)} {self._unit}), inside the margin "
                         f"{self.spec.position_margin[i]:g} of its limit {lim:g}")

@@ -5,7 +5,8 @@
   checked exactly, on any number of axes (:func:`six_axis_device`: the 6-axis frame
   layout, two command and three feedback frames, without the Hexapod's model);
 * :class:`FakeClock`, :func:`drain`, :func:`command_sets` - a clock under the test's
-  control and helpers that read what went over the bus.
+  control and helpers that read what went over the bus;
+* :func:`run_lockstep` - a lockstep core with the command computed in its sample callback.
 
 The production device always takes the robot's model from
 ``robot_models.description.load_description``.
@@ -13,6 +14,7 @@ The production device always takes the robot's model from
 from __future__ import annotations
 
 import math
+import threading
 
 import numpy as np
 
@@ -118,3 +120,28 @@ def six_axis_device(transport, **kwargs):
     return EmulatedDevice(chain, plant, home, transport, **kwargs), chain, home
 
 
+
+
+def run_lockstep(core_factory, steps, effort_of, timeout=120.0, **kw):
+    """Run a lockstep core (``core_factory(**kw)`` -> (core, device, sniffer), e.g. the
+    tests' ``make_pair``) for ``steps`` samples; ``effort_of(k, sample)`` is the command
+    of each sample, submitted from the sample callback.  Returns (core, device, sniffer,
+    samples) with the loop stopped."""
+    samples = []
+    done = threading.Event()
+    holder = {}
+
+    def on_sample(s):
+        samples.append(s)
+        if len(samples) >= steps:
+            done.set()
+            return
+        holder["core"].submit(s.stamp_ns, effort_of(s.k, s))
+
+    core, dev, sniffer = core_factory(lockstep=True, auto_enable=True, on_sample=on_sample, start=False, **kw)
+    holder["core"] = core
+    core.start()
+    if not done.wait(timeout):
+        raise AssertionError(f"only {len(samples)} samples")
+    core.stop()
+    return core, dev, sniffer, samples

@@ -27,17 +27,22 @@ def fivebar():
     return load_description("fivebar")
 
 
+@pytest.fixture(scope="session")
+def hexapod():
+    return load_description("hexapod")
+
+
 @pytest.fixture
 def channel():
     return f"test-{os.getpid()}-{next(_channels)}"
 
 
 @pytest.fixture
-def make_pair(channel, fivebar):
+def make_pair(channel, fivebar, hexapod):
     """Factory: (core, device, sniffer) on one virtual channel; all shut down afterwards.
 
-    ``robot='fivebar'`` uses the real description (Plant with friction); ``robot=6``
-    the 6-axis stand-in.  Keyword arguments go to BridgeConfig (``device_kw`` to the
+    ``robot='fivebar'`` or ``'hexapod'`` uses the real description (Plant with friction);
+    ``robot=6`` the 6-axis stand-in.  Keyword arguments go to BridgeConfig (``device_kw`` to the
     device); ``start=False`` leaves starting to the test."""
     made = []
 
@@ -52,10 +57,11 @@ def make_pair(channel, fivebar):
             dev_bus = Transport(sim.daq_bus, fd=fd)
         else:
             dev_bus = open_bus("virtual", channel, fd=fd)
-        if robot == "fivebar":
-            dev = device_from_description(fivebar, dev_bus, fd=fd, **device_kw)
-            chain, home, names = fivebar.chain, fivebar.model.home(), fivebar.model.joint_names
-            cfg_kw.setdefault("velocity_filter_hz", fivebar.velocity_filter_hz)
+        if robot in ("fivebar", "hexapod"):
+            desc = fivebar if robot == "fivebar" else hexapod
+            dev = device_from_description(desc, dev_bus, fd=fd, **device_kw)
+            chain, home, names = desc.chain, desc.model.home(), desc.model.joint_names
+            cfg_kw.setdefault("velocity_filter_hz", desc.velocity_filter_hz)
         else:
             dev, chain, home = six_axis_device(dev_bus, fd=fd, **device_kw)
             names = tuple(f"q{i + 1}" for i in range(6))

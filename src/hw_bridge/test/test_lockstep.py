@@ -8,7 +8,6 @@ codes -> device effort -> plant advances dt).  Same arithmetic in the same order
 so the tolerance is zero: the numbers must be identical.
 """
 import functools
-import threading
 
 import numpy as np
 import pytest
@@ -19,7 +18,7 @@ from robot_models.simulation import Plant, run_closed_loop
 from robot_models.trajectories import make_trajectory
 
 from hw_bridge import protocol as P
-from hw_bridge.testing import DecoupledAxesPlant, drain
+from hw_bridge.testing import DecoupledAxesPlant, drain, run_lockstep
 
 DT = 1e-3
 
@@ -27,27 +26,6 @@ DT = 1e-3
 @pytest.fixture(params=["virtual", "inline"])
 def pair(request, make_pair):
     return functools.partial(make_pair, link=request.param)
-
-
-def run_lockstep(core_factory, steps, effort_of, **kw):
-    """Run the lockstep core for ``steps`` samples; effort_of(k, sample) -> effort."""
-    samples = []
-    done = threading.Event()
-    holder = {}
-
-    def on_sample(s):
-        samples.append(s)
-        if len(samples) >= steps:
-            done.set()
-            return
-        holder["core"].submit(s.stamp_ns, effort_of(s.k, s))
-
-    core, dev, sniffer = core_factory(lockstep=True, auto_enable=True, on_sample=on_sample, start=False, **kw)
-    holder["core"] = core
-    core.start()
-    assert done.wait(120), f"only {len(samples)} samples"
-    core.stop()
-    return core, dev, sniffer, samples
 
 
 def open_loop_reference(chain, plant, home, vf, steps, tau_of):
