@@ -27,6 +27,10 @@
   and lateness against the absolute deadlines, missed deadlines (later than dt/2),
   skipped samples, with SCHED_FIFO 50 and with normal scheduling.
 * ``bus_load`` - the bus load of each frame layout (docs/PROTOCOL.md's table).
+* ``guard`` - the bridge's protection (hw_bridge.protection.MechanismGuard.check, one
+  call per sample) for the five-bar and the Hexapod along a moving trajectory: thread
+  CPU per call in a tight loop and right after a 1 ms sleep (as in the loop), with the
+  hypervisor's steal over the run (the figures mean little when it is high).
 
 The machine's load average is reported with the figures: on a shared machine they
 depend on what else runs.  ROS traffic stays on this machine
@@ -59,7 +63,8 @@ from robot_models.description import load_description  # noqa: E402
 from hw_bridge import protocol as P  # noqa: E402
 from hw_bridge.bridge import BridgeConfig, BridgeCore  # noqa: E402
 from hw_bridge.device import device_from_description  # noqa: E402
-from ros_plumbing.rt import reduce_timer_slack  # noqa: E402
+from hw_bridge.protection import MechanismGuard  # noqa: E402
+from ros_plumbing.rt import cpu_jiffies, reduce_timer_slack, steal_percent  # noqa: E402
 from hw_bridge.simlink import SimLink  # noqa: E402
 from hw_bridge.testing import six_axis_device  # noqa: E402
 from hw_bridge.transport import Transport, open_bus  # noqa: E402
@@ -304,6 +309,40 @@ def bench_work(n: int, cycles: int, link: str, publisher=None) -> dict:
             "commands_applied": snap["counters"]["commands_applied"]}
 
 
+def bench_guard(robot: str, cycles: int) -> dict:
+    """MechanismGuard.check per sample along a smooth motion of every joint (its
+    prediction and one model evaluation at the predicted stop each call)."""
+    desc = load_description(robot)
+    model = desc.model
+    guard = MechanismGuard(model, desc.protection, desc.chain, desc.joint_limits, 1e-3)
+    home = model.home()
+    amp = 0.1 * (desc.joint_limits[1] - desc.joint_limits[0]) / 2 / 10     # well inside every limit
+
+    def sample(k):
+        w = 2 * np.pi * 0.5
+        return (home + amp * np.sin(w * k * 1e-3)).tolist(), (amp * w * np.cos(w * k * 1e-3)).tolist()
+
+    out = {}
+    reduce_timer_slack()
+    j0 = cpu_jiffies()
+    for mode in ("tight", "after_1ms_sleep"):
+        cpu = []
+        t0 = time.monotonic_ns()
+        for k in range(cycles):
+            q, v = sample(k)
+            if mode != "tight":
+                _sleep_to(t0 + k * 1_000_000)
+            c0 = time.thread_time_ns()
+            why = guard.check(k, q, v)
+            cpu.append((time.thread_time_ns() - c0) / 1e3)
+            if why:
+                raise RuntimeError(f"bench_guard: the motion tripped the protection: {why}")
+        out[f"{mode}_us_per_call"] = pct(cpu[min(200, cycles // 10):])
+    out["vm_steal_percent"] = steal_percent(j0, cpu_jiffies())
+    out["cycles"] = cycles
+    return out
+
+
 def bench_codecs(repeat: int = 20000) -> dict:
     """One 6-axis classic cycle's encoding work: the command set (2 frames) and the
     feedback (3 frames), with the precompiled codecs and with cantools."""
@@ -426,7 +465,7 @@ def bench_realtime(seconds: float, priority: int) -> dict:
             "feedback_missing": c1["feedback_missing"] - c0["feedback_missing"]}
 
 
-SECTIONS = ("node", "floor", "work", "codecs", "lockstep", "realtime", "bus_load")
+SECTIONS = ("node", "floor", "work", "codecs", "lockstep", "realtime", "bus_load", "guard")
 
 
 def main(argv=None) -> int:
@@ -491,6 +530,8 @@ def main(argv=None) -> int:
             out["realtime_loop"] = "skipped: rclpy not importable"
     if "bus_load" in only:
         out["bus_load"] = P.bus_load_table()
+    if "guard" in only:
+        out["guard"] = {r: bench_guard(r, args.cycles) for r in ("fivebar", "hexapod")}
     out["machine"]["load_average_end"] = [round(x, 2) for x in os.getloadavg()]
     print(json.dumps(out, indent=2))
     return 0

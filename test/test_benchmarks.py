@@ -13,7 +13,7 @@ ROOT = Path(__file__).resolve().parents[1]
 CASES = {
     "models": (["bench_models.py", "--samples", "200", "--sim-seconds", "0.5"], "fivebar"),
     "hexapod": (["bench_hexapod.py", "--samples", "200", "--sim-duration", "0.2"], "hexapod"),
-    "bridge": (["bench_bridge.py", "--only", "codecs,work,lockstep,bus_load", "--cycles", "100"], None),
+    "bridge": (["bench_bridge.py", "--only", "codecs,work,lockstep,bus_load,guard", "--cycles", "100"], None),
     "stack": (["bench_stack.py", "--realtime", "0", "--lockstep", "0.3", "--floor", "0.2"], "fivebar"),
     "serial2r_grasp": (["serial2r_grasp.py", "--out", "grasp", "--forces", "0"], None),
 }

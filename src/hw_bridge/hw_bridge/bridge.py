@@ -483,8 +483,11 @@ class BridgeCore:
             if not reason:
                 self._interlocks.pop(name, None)
                 return
+            previous = self._interlocks.get(name)
             self._interlocks[name] = reason
-            if self.state in (ENABLED, TIMEOUT):
+            if self.state == FAULT and self.reason == previous:
+                self.reason = reason            # the fault is this interlock's: it says what is known now
+            elif self.state in (ENABLED, TIMEOUT):
                 self.c["interlock_faults"] += 1
                 self._fault(reason)
 

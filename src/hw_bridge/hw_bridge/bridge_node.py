@@ -484,8 +484,12 @@ class BridgeNode(Node):
         self._publishers_checked = now
         infos = self.get_publishers_info_by_topic(self._sub.topic_name)
         names = [f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos]
+        unknown = [i for i, nm in enumerate(names) if "_NODE_NAME_UNKNOWN_" in nm]
+        for i in unknown:                      # discovered, its node not yet: ask again at the next tick
+            names[i] = "a node not yet named in the ROS graph"
+            self._publishers_checked = -1e9
         if len(set(names)) < len(names):       # the same node name twice: tell them apart by GID
-            names = [f"{nm} (gid {bytes(i.endpoint_gid).hex()[-8:]})" for nm, i in zip(names, infos)]
+            names = [f"{nm} (gid {bytes(i.endpoint_gid).hex()})" for nm, i in zip(names, infos)]
         count = max(matched, len(infos))
         text = ", ".join(sorted(names)) + ("" if count <= len(infos) else
                                             f" and {count - len(infos)} not yet in the ROS graph")

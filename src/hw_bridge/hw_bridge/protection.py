@@ -45,17 +45,123 @@ import time
 
 import numpy as np
 
-from robot_models.layout import CHID, GS, JA, MARG, MS
+from robot_models._jit import njit
+from robot_models.layout import GS, JA, MARG, MS
 from ros_plumbing.stats import RollingStats
 
 #: periods between a measurement and the brake being in effect, in the prediction
 REACTION_SAMPLES = 3
 #: samples in a row below protection.rest_velocity on every joint: at rest, the brake ends
 REST_SAMPLES = 20
+#: the velocity of the prediction is the difference over the last gap samples when the
+#: gap is at most this, else the bridge's filtered velocity
+MAX_DIFFERENCE_GAP = 5
+
+# what _step found (the index says which joint)
+OK, VELOCITY, BEYOND, WOULD_STOP, INSIDE_MARGIN, NO_BRAKE = range(6)
 
 
 def _fmt(x: float) -> str:
     return f"{x:.3g}"
+
+
+@njit(cache=True)
+def _step(q, v, q_prev, gap, dt, buf, off, have_state, force, damping, gq, vlim, lo, hi, lo_m, hi_m,
+          t_react, coast, stop):
+    """The numbers of one check (see the module docstring), compiled: one call per sample.
+
+    Writes the predicted stop into ``stop``; returns (finding, joint index, braking
+    distance along the motion, speed, largest |v_i| / vlim_i).  ``coast`` > 0: the zero
+    brake (the mechanism coasts that long); ``lo``/``hi`` empty: no position check."""
+    n = q.shape[0]
+    finding = OK
+    index = -1
+    ratio = 0.0
+    for i in range(n):
+        r = abs(v[i]) / vlim[i]
+        if r > ratio:
+            ratio = r
+        if r > 1.0 and finding == OK:
+            finding = VELOCITY
+            index = i
+    # the velocity of the prediction: the difference over the last samples (1 ms of lag)
+    vd = np.empty(n)
+    for i in range(n):
+        vd[i] = (q[i] - q_prev[i]) / (gap * dt) if 0 < gap <= 5 else v[i]
+    s2 = 0.0
+    for i in range(n):
+        s2 += vd[i] * vd[i]
+    dist = 0.0
+    speed = math.sqrt(s2)
+    h = 0.0
+    if s2 > 0.0 and have_state:
+        # kinetic energy with the inertia of the last evaluation: T = 1/2 (J_A vd)^T Ms (J_A vd)
+        chid = np.zeros(n)
+        for r in range(n):
+            for c in range(n):
+                chid[r] += buf[off[JA] + n * r + c] * vd[c]
+        t0 = 0.0
+        for r in range(n):
+            acc = 0.0
+            for c in range(n):
+                acc += buf[off[MS] + n * r + c] * chid[c]
+            t0 += 0.5 * chid[r] * acc
+        if t0 > 0.0:
+            p_in = 0.0
+            f_u = 0.0
+            d_u = 0.0
+            for i in range(n):
+                u = vd[i] / speed
+                p_in += force[i] * abs(vd[i])
+                f_u += force[i] * abs(u) + gq[i] * u        # gravity's term along u
+                d_u += damping[i] * u * u
+            m_u = 2.0 * t0 / s2
+            s_r = speed * math.sqrt((t0 + p_in * t_react) / t0)
+            if coast > 0.0:
+                dist = s_r * coast
+            elif f_u <= 0.0:
+                dist = math.inf
+            else:
+                vs = f_u / d_u
+                if s_r <= vs:
+                    dist = m_u * s_r / d_u
+                else:
+                    dist = m_u * (s_r * s_r - vs * vs) / (2.0 * f_u) + m_u * vs / d_u
+            if math.isinf(dist):
+                if finding == OK:
+                    finding = NO_BRAKE
+            else:
+                h = t_react + dist / speed
+                dist += speed * t_react
+    for i in range(n):
+        stop[i] = q[i] + vd[i] * h if h > 0.0 else q[i]
+    if finding == OK and lo.shape[0] == n:
+        for i in range(n):
+            if q[i] < lo[i] or q[i] > hi[i]:
+                return BEYOND, i, dist, speed, ratio
+            if stop[i] < lo_m[i] or stop[i] > hi_m[i]:
+                return (WOULD_STOP if h > 0.0 else INSIDE_MARGIN), i, dist, speed, ratio
+    return finding, index, dist, speed, ratio
+
+
+@njit(cache=True)
+def _evaluated(buf, off, gq):
+    """After a successful model evaluation: gravity in joint space g_q = J_A^T gs (into
+    ``gq``), and (index, value) of the smallest singularity measure ((-1, 1) if none)."""
+    n = gq.shape[0]
+    for c in range(n):
+        acc = 0.0
+        for r in range(n):
+            acc += buf[off[JA] + n * r + c] * buf[off[GS] + r]
+        gq[c] = acc
+    j = -1
+    m = 1.0
+    for i in range(off[MARG + 1] - off[MARG]):
+        x = buf[off[MARG] + i]
+        if j < 0 or x < m:
+            j = i
+            m = x
+    return j, m
 
 
 class MechanismGuard:
@@ -63,7 +169,7 @@ class MechanismGuard:
 
     ``model``: the robot model (its ``state_kernel``, layout and joint names);
     ``spec``: the description's :class:`robot_models.description.Protection`;
-    ``chain``: the bridge's signal chain (effort limits, continuous current);
+    ``chain``: the bridge's signal chain (effort limits, peak current);
     ``joint_limits``: (lower, upper) arrays or None (then no position check).
     """
 
@@ -85,39 +191,47 @@ class MechanismGuard:
         # the kernel's parameters, copied: the warm start of an iterative direct
         # kinematics (Hexapod) lives in them and must follow this guard's points only
         self._aux = np.array(model.kernel_params(), dtype=float)
-        off = model.layout_tuple
-        self._off = off
-        self._buf = np.empty(off[-1])        # the last successful evaluation
-        self._scratch = np.empty(off[-1])
+        self._off = np.asarray(model.layout, dtype=np.int64)
+        self._buf = np.zeros(int(self._off[-1]))     # the last successful evaluation
+        self._scratch = np.zeros(int(self._off[-1]))
         self._have_state = False
-        self._zero = [0.0] * n
-        self._gq = self._zero                 # joint-space gravity J_A^T gs at the last evaluated point
-        self.vlim = [float(x) for x in spec.velocity_limit]
-        self.force = [min(float(lim), float(pk)) for lim, pk in zip(chain.effort_limit, chain.peak_effort)]
+        self.vlim = np.array(spec.velocity_limit, dtype=float)
+        self._force = np.minimum(np.asarray(chain.effort_limit, dtype=float), chain.peak_effort)
         self.effort_limit = [float(x) for x in chain.effort_limit]
         self.damping = None if spec.brake_damping is None else [float(x) for x in spec.brake_damping]
+        self._damping = np.zeros(n) if spec.brake_damping is None else np.array(spec.brake_damping, dtype=float)
+        self._coast = spec.brake_time if spec.brake_damping is None else 0.0
         self.rest = [float(x) for x in spec.rest_velocity]
         if joint_limits is None:
-            self.lo = self.hi = None
+            self.limits = None
+            self._lo = self._hi = self._lo_m = self._hi_m = np.zeros(0)
         else:
-            m = [float(x) for x in spec.position_margin]
-            self.lo = [float(a) + b for a, b in zip(joint_limits[0], m)]
-            self.hi = [float(a) - b for a, b in zip(joint_limits[1], m)]
-            self.limits = ([float(a) for a in joint_limits[0]], [float(a) for a in joint_limits[1]])
-            if any(a >= b for a, b in zip(self.lo, self.hi)):
+            self.limits = tuple(np.array(a, dtype=float) for a in joint_limits)
+            self._lo, self._hi = self.limits
+            self._lo_m = self._lo + np.asarray(spec.position_margin, dtype=float)
+            self._hi_m = self._hi - np.asarray(spec.position_margin, dtype=float)
+            if np.any(self._lo_m >= self._hi_m):
                 raise ValueError("protection.position_margin: leaves no room between the joint limits")
         self.guard = spec.singularity_guard
         self.t_react = REACTION_SAMPLES * self.dt
-        self._prev = None                    # (k, q) of the previous sample
-        # compile / load the kernel now, not at the first sample (on a copy: no warm start kept)
-        self._kernel(model.home(), np.zeros(n), self._aux.copy(), self._scratch)
+        self._gq = np.zeros(n)                   # joint-space gravity J_A^T gs at the last evaluation
+        self._q = np.zeros(n)
+        self._v = np.zeros(n)
+        self._q_prev = np.zeros(n)
+        self._k_prev = None
+        self._stop = np.zeros(n)
+        self._zero = np.zeros(n)
+        # compile / load the kernels now, not at the first sample
+        self._kernel(model.home(), self._zero, self._aux.copy(), self._scratch)
+        _evaluated(self._scratch, self._off, np.zeros(n))
+        _step(self._q, self._v, self._q_prev, 0, self.dt, self._buf, self._off, False, self._force, self._damping,
+              self._gq, self.vlim, self._lo, self._hi, self._lo_m, self._hi_m, self.t_react, self._coast, self._stop)
         # figures for diagnostics, since the start
         self.cost_us = RollingStats(4096)
         self._min_margin = math.inf
         self._max_speed_ratio = 0.0
         self._max_stop_distance = 0.0
         self.checks = 0
-        self.last_stop = None
 
     # ------------------------------------------------------------------ checks
     def check(self, k: int, q, v) -> str:
@@ -131,117 +245,59 @@ class MechanismGuard:
             self.cost_us.add((time.perf_counter_ns() - t0) / 1e3)
 
     def _check(self, k, q, v) -> str:
-        n = self.n
-        why = ""
-        for i in range(n):
-            r = abs(v[i]) / self.vlim[i]
-            if r > self._max_speed_ratio:
-                self._max_speed_ratio = r
-            if r > 1.0 and not why:
-                why = (f"joint {self.names[i]} velocity {_fmt(v[i])} {self.units[i]}/s beyond its limit "
-                       f"{self.vlim[i]:g}")
-        vd = self._difference_velocity(k, q, v)
-        stop, dist, speed = self._predict(q, vd)
-        if stop is None:                     # gravity pushes harder along the motion than the brake
-            stop = list(q)
-            if not why:
-                why = (f"{self.robot}: the brake cannot stop the motion at {_fmt(speed)} {self._unit}/s "
-                       "against gravity here")
-        self.last_stop = stop
+        qa, stop = self._q, self._stop
+        qa[:] = q
+        self._v[:] = v
+        gap = 0 if self._k_prev is None else k - self._k_prev
+        if gap > MAX_DIFFERENCE_GAP:
+            gap = 0
+        finding, i, dist, speed, ratio = _step(
+            qa, self._v, self._q_prev, gap, self.dt, self._buf, self._off, self._have_state, self._force,
+            self._damping, self._gq, self.vlim, self._lo, self._hi, self._lo_m, self._hi_m, self.t_react,
+            self._coast, stop)
+        self._q_prev[:] = qa
+        self._k_prev = k
+        if ratio > self._max_speed_ratio:
+            self._max_speed_ratio = ratio
         if dist > self._max_stop_distance:
             self._max_stop_distance = dist
-        if self.lo is not None and not why:
-            why = self._position(q, stop, dist, speed)
+        why = self._say(finding, i, q, v, dist, speed) if finding else ""
         # the model at the predicted stop (the measured point when at rest)
-        qs = np.array(stop, dtype=float)
-        code = self._kernel(qs, np.zeros(n), self._aux, self._scratch)
+        code = self._kernel(stop, self._zero, self._aux, self._scratch)
         if code == 0:
             self._buf, self._scratch = self._scratch, self._buf
             self._have_state = True
-            off = self._off
-            gs = self._buf[off[GS]:off[GS + 1]]
-            self._gq = (self._buf[off[JA]:off[JA + 1]].reshape(n, n).T @ gs).tolist() if gs.any() else self._zero
-            if self.margin_names:
-                marg = self._buf[self._off[MARG]:self._off[MARG + 1]]
-                j = int(np.argmin(marg))
-                m = float(marg[j])
+            j, m = _evaluated(self._buf, self._off, self._gq)
+            if j >= 0:
                 if m < self._min_margin:
                     self._min_margin = m
                 if self.guard is not None and m < self.guard and not why:
-                    where = "" if stop == list(q) else f" at the predicted stop (at {_fmt(speed)} {self._unit}/s)"
+                    where = "" if dist == 0.0 else f" at the predicted stop (at {_fmt(speed)} {self._unit}/s)"
                     why = (f"{self.robot} singularity measure {self.margin_names[j]} {_fmt(m)} below its guard "
                            f"{self.guard:g}{where}")
         elif not why:
             self._min_margin = 0.0
-            where = "measured configuration" if stop == list(q) else "predicted stop"
-            why = (f"{self.robot} {where} q = [{', '.join(_fmt(x) for x in stop)}]: "
-                   f"{self._reason_for(code)}")
+            where = "measured configuration" if dist == 0.0 else "predicted stop"
+            why = f"{self.robot} {where} q = [{', '.join(_fmt(x) for x in stop)}]: {self._reason_for(code)}"
         return why
 
-    def _difference_velocity(self, k, q, v):
-        prev = self._prev
-        self._prev = (k, list(q))
-        if prev is None or not 0 < k - prev[0] <= 5:
-            return list(v)
-        h = (k - prev[0]) * self.dt
-        return [(a - b) / h for a, b in zip(q, prev[1])]
-
-    def _predict(self, q, vd):
-        """(predicted stop, braking distance along the motion, speed)."""
-        s2 = sum(x * x for x in vd)
-        if s2 == 0.0 or not self._have_state:
-            return list(q), 0.0, 0.0
-        s = math.sqrt(s2)
-        off = self._off
-        n = self.n
-        buf = self._buf
-        JA_ = buf[off[JA]:off[JA + 1]].reshape(n, n)
-        Ms = buf[off[MS]:off[MS + 1]].reshape(n, n)
-        va = np.array(vd)
-        chid = JA_ @ va
-        T0 = 0.5 * float(chid @ Ms @ chid)
-        F = self.force
-        p_in = sum(f * abs(x) for f, x in zip(F, vd))
-        u = (va / s).tolist()
-        # along u: the brake's efforts, and gravity's term u . g_q (negative: it pulls along the motion)
-        f_u = sum(f * abs(x) for f, x in zip(F, u)) + sum(g * x for g, x in zip(self._gq, u))
-        if T0 <= 0.0:
-            return list(q), 0.0, s
-        m_u = 2.0 * T0 / s2
-        s_r = s * math.sqrt((T0 + p_in * self.t_react) / T0)
-        if self.damping is None:
-            dist = s_r * self.spec.brake_time
-        elif f_u <= 0.0:
-            dist = math.inf
-        else:
-            d_u = sum(d * x * x for d, x in zip(self.damping, u))
-            vs = f_u / d_u
-            if s_r <= vs:
-                dist = m_u * s_r / d_u
-            else:
-                dist = m_u * (s_r * s_r - vs * vs) / (2.0 * f_u) + m_u * vs / d_u
-        if not math.isfinite(dist):
-            return None, math.inf, s
-        h = self.t_react + dist / s
-        return [x + y * h for x, y in zip(q, vd)], dist + s * self.t_react, s
-
-    def _position(self, q, stop, dist, speed) -> str:
-        for i in range(self.n):
-            x = q[i]
-            lo, hi = self.limits[0][i], self.limits[1][i]
-            if x < lo or x > hi:
-                return (f"joint {self.names[i]} at {_fmt(x)} {self.units[i]} beyond its limit "
-                        f"{lo if x < lo else hi:g}")
-            xs = stop[i]
-            if xs < self.lo[i] or xs > self.hi[i]:
-                lim = lo if xs < self.lo[i] else hi
-                if dist == 0.0:
-                    return (f"joint {self.names[i]} at {_fmt(x)} {self.units[i]}, inside the margin "
-                            f"{self.spec.position_margin[i]:g} of its limit {lim:g}")
-                return (f"joint {self.names[i]} would stop at {_fmt(xs)} {self.units[i]} (at {_fmt(speed)} "
-                        f"{self._unit}/s, braking distance {_fmt(dist)} {self._unit}), inside the margin "
-                        f"{self.spec.position_margin[i]:g} of its limit {lim:g}")
-        return ""
+    def _say(self, finding, i, q, v, dist, speed) -> str:
+        """The text of a finding of _step, naming the limit."""
+        if finding == VELOCITY:
+            return f"joint {self.names[i]} velocity {_fmt(v[i])} {self.units[i]}/s beyond its limit {self.vlim[i]:g}"
+        if finding == NO_BRAKE:
+            return (f"{self.robot}: the brake cannot stop the motion at {_fmt(speed)} {self._unit}/s against "
+                    "gravity here")
+        name, unit, margin = self.names[i], self.units[i], self.spec.position_margin[i]
+        if finding == BEYOND:
+            lim = self._lo[i] if q[i] < self._lo[i] else self._hi[i]
+            return f"joint {name} at {_fmt(q[i])} {unit} beyond its limit {lim:g}"
+        x = self._stop[i]
+        lim = self._lo[i] if x < self._lo_m[i] else self._hi[i]
+        if finding == INSIDE_MARGIN:
+            return f"joint {name} at {_fmt(q[i])} {unit}, inside the margin {margin:g} of its limit {lim:g}"
+        return (f"joint {name} would stop at {_fmt(x)} {unit} (at {_fmt(speed)} {self._unit}/s, braking distance "
+                f"{_fmt(dist)} {self._unit}), inside the margin {margin:g} of its limit {lim:g}")
 
     # ------------------------------------------------------------------- brake
     def brake_effort(self, v) -> list:
@@ -249,7 +305,7 @@ class MechanismGuard:
         evaluated point: the predicted stop, which is the measured q at rest), saturated at
         the effort limit."""
         out = []
-        for d, x, g, lim in zip(self.damping, v, self._gq, self.effort_limit):
+        for d, x, g, lim in zip(self.damping, v, self._gq.tolist(), self.effort_limit):
             e = g - d * x
             out.append(lim if e > lim else -lim if e < -lim else e)
         return out
