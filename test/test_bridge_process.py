@@ -8,6 +8,11 @@
 * a bad parameter: exit code 2 and a message naming it;
 * ``python -m hw_bridge.device_main`` (sim_device): exit 0 on SIGTERM, 2 on a bad
   interface;
+* the hardware backend with no DAQ on the bus: a fault, enable refused, exit 0 on SIGTERM;
+* the protection: 1e9 commands from another process fault the bridge naming the limit,
+  the five-bar is braked to rest and the emulated DAQ never reports plant_failure;
+* one controller: a second controller process faults the bridge and blocks enable,
+  naming both, until it is gone;
 * a pose_control node with ``realtime_priority``: every thread of its process FIFO at
   that priority (when permitted), exit 0 on SIGINT; an out-of-range value exits 2.
 
@@ -22,6 +27,7 @@ import threading
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from ros_plumbing.rt import cpu_jiffies, steal_percent
@@ -207,25 +213,30 @@ def test_sim_device_process_exits_0_on_sigterm_and_2_on_a_bad_interface():
 
 
 @pytest.mark.ros
-@pytest.mark.timeout(120)
-def test_bridge_process_without_a_daq_faults_and_exits_0_on_sigterm():
+@pytest.mark.timeout(180)
+def test_bridge_process_without_a_daq_faults_refuses_enable_and_exits_0_on_sigterm():
     """hardware backend on a virtual channel nobody answers: the bridge reports a fault
-    (it does not crash or hang) and SIGTERM still ends it with exit code 0."""
-    proc = subprocess.Popen([sys.executable, "-m", "hw_bridge.bridge_node", "--ros-args", "-r", "__ns:=/proc_term",
-                             "-p", "backend:=hardware", "-p", "can.interface:=virtual",
-                             "-p", "can.channel:=nobody-home", "-p", "can.startup_timeout:=0.2"],
-                            env=child_env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    lines = []
-    t0 = time.monotonic()
-    while time.monotonic() - t0 < 100:
-        line = proc.stdout.readline()
-        if not line and proc.poll() is not None:
-            break
-        lines.append(line)
-        if "no DEVICE_STATUS" in line:
-            break
-    assert any("state fault" in x and "no DEVICE_STATUS" in x for x in lines), "".join(lines)
-    assert stop(proc, signal.SIGTERM) == 0, "".join(lines)
+    (it does not crash or hang), the enable service answers success=False saying the DAQ
+    never answered, and SIGTERM still ends it with exit code 0."""
+    ns = "/proc_term"
+    proc = start_node("hw_bridge.bridge_node", ns, "-p", "backend:=hardware", "-p", "can.interface:=virtual",
+                      "-p", "can.channel:=nobody-home", "-p", "can.startup_timeout:=0.2")
+    probe = None
+    try:
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 100 and proc.poll() is None and not any(
+                "no DEVICE_STATUS" in line for line in proc.lines):
+            time.sleep(0.05)
+        probe = Probe(ns)
+        answer = probe.call(f"{ns}/enable")
+    finally:
+        if probe is not None:
+            probe.close()
+        rc = stop(proc, signal.SIGTERM)
+    out = output_of(proc)
+    assert any("state fault" in x and "no DEVICE_STATUS" in x for x in out.splitlines()), out
+    assert not answer[0] and "the DAQ has not answered on virtual:nobody-home" in answer[1], answer
+    assert rc == 0, out
 
 
 @pytest.mark.ros
@@ -268,3 +279,188 @@ def test_node_realtime_priority_out_of_range_exits_2():
                          timeout=100)
     assert out.returncode == 2, out.stdout + out.stderr
     assert "realtime_priority" in out.stdout + out.stderr
+
+
+# --------------------------------------------------------------- protection, one controller
+class Probe:
+    """A node of this test process (its own rclpy context, spun on a thread) watching the
+    bridge of namespace ``ns``: its bridge_state and its /diagnostics status; it subscribes
+    effort_command as a recorder or ``ros2 topic echo`` would, calls the bridge's services
+    and, with ``command``, answers every joint_states with that effort command."""
+
+    def __init__(self, ns, command=None):
+        import rclpy
+        from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+        from rclpy.experimental import EventsExecutor
+        from sensor_msgs.msg import JointState
+        from std_msgs.msg import Float64MultiArray
+
+        from robot_models.description import load_description
+        from ros_plumbing import bridge_state
+        from ros_plumbing.messages import effort_codec, stamp_to_ns
+        from ros_plumbing.node_main import stream_qos
+
+        self.rclpy = rclpy
+        self.ctx = rclpy.Context()
+        rclpy.init(context=self.ctx)
+        self.node = rclpy.create_node("probe", namespace=ns, context=self.ctx)
+        self.states, self.diag, self.echoed = [], [], []
+        self.node.create_subscription(DiagnosticStatus, "bridge_state",
+                                      lambda m: self.states.append(bridge_state.decode(m)[0]), bridge_state.qos())
+        self.node.create_subscription(
+            DiagnosticArray, "/diagnostics",
+            lambda m: self.diag.extend((st.level, st.message, {kv.key: kv.value for kv in st.values})
+                                       for st in m.status if st.name.startswith(f"{ns}/") and "CAN bridge" in st.name),
+            10)
+        self.node.create_subscription(Float64MultiArray, "effort_command", lambda m: self.echoed.append(m),
+                                      stream_qos(False))
+        if command is not None:
+            model = load_description("fivebar").model
+            codec = effort_codec(model.joint_names, model.effort_units)
+            pub = self.node.create_publisher(Float64MultiArray, "effort_command", stream_qos(False))
+            self.node.create_subscription(
+                JointState, "joint_states",
+                lambda m: pub.publish(codec.encode_reused(stamp_to_ns(m.header.stamp), command)), stream_qos(False))
+        self.ex = EventsExecutor(context=self.ctx)
+        self.ex.add_node(self.node)
+        self.done = rclpy.task.Future()
+        self.thread = threading.Thread(target=self._spin, daemon=True)
+        self.thread.start()
+
+    def _spin(self):
+        while not self.done.done():
+            self.ex.spin_until_future_complete(self.done, timeout_sec=0.05)
+
+    def wait(self, cond, timeout, what):
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < timeout:
+            if cond():
+                return
+            time.sleep(0.05)
+        raise AssertionError(f"{what} not within {timeout} s; bridge_state {self.states[-1:]}, "
+                             f"diagnostics {self.diag[-1:]}")
+
+    def state(self):
+        return self.states[-1] if self.states else None
+
+    def values(self):
+        return self.diag[-1][2] if self.diag else {}
+
+    def call(self, service, timeout=20.0):
+        from std_srvs.srv import Trigger
+        cli = self.node.create_client(Trigger, service)
+        assert cli.wait_for_service(timeout_sec=timeout), f"no service {service}"
+        fut = cli.call_async(Trigger.Request())
+        self.wait(fut.done, timeout, f"an answer from {service}")
+        return fut.result().success, fut.result().message
+
+    def close(self):
+        if not self.done.done():
+            self.done.set_result(True)
+        self.thread.join(5)
+        self.rclpy.try_shutdown(context=self.ctx)
+
+
+def start_node(module, ns, *args):
+    """A node as its own process (output to a pipe read on a thread: ``proc.lines``)."""
+    proc = subprocess.Popen([sys.executable, "-m", module, "--ros-args", "-r", f"__ns:={ns}", *args],
+                            env=child_env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    proc.lines = []
+    proc.reader = threading.Thread(target=lambda: proc.lines.extend(proc.stdout), daemon=True)
+    proc.reader.start()
+    return proc
+
+
+def output_of(proc):
+    proc.reader.join(5)
+    return "".join(proc.lines)
+
+
+@pytest.mark.slow
+@pytest.mark.ros
+@pytest.mark.timeout(300)
+def test_bridge_process_brakes_and_faults_on_1e9_commands_and_the_robot_survives():
+    """The user's case through processes: a publisher answers every joint_states with a
+    1e9 effort command (a valid layout and stamp).  The bridge (sim backend, realtime)
+    faults naming the limit, brakes the five-bar to rest, then zero output with the DAQ's
+    e-stop; the emulated DAQ never reports plant_failure; SIGINT ends the bridge with 0."""
+    ns = "/prot_test"
+    bridge = start_node("hw_bridge.bridge_node", ns, "-p", "backend:=sim")
+    probe = None
+    try:
+        probe = Probe(ns, command=np.array([1e9, 1e9]))
+        probe.wait(lambda: probe.state() is not None and probe.state().state == "fault", 150, "a fault")
+        tripped = probe.state().reason
+        probe.wait(lambda: "zero output" in probe.state().reason, 30, "the end of the brake")
+        probe.wait(lambda: probe.values().get("protection_brake") == "off"
+                   and probe.values().get("device_state") == "estop", 10, "diagnostics after the brake")
+        final, values = probe.state().reason, probe.values()
+    finally:
+        if probe is not None:
+            probe.close()
+        rc = stop(bridge, signal.SIGINT)
+    out = output_of(bridge)
+    print(f"\nbridge tripped: {tripped}\nthen: {final}\ncounters: trips {values.get('protection_trips')}, "
+          f"brake samples {values.get('brake_samples')}, saturated {values.get('commands_saturated')}, "
+          f"ignored {values.get('commands_ignored_state')}")
+    assert tripped.startswith("protection: joint q"), tripped
+    assert "velocity" in tripped or "would stop at" in tripped or "singularity measure" in tripped, tripped
+    assert "braked to rest" in final, final
+    assert values["protection_trips"] == "1" and int(values["brake_samples"]) > 0
+    assert values["device_last_error"] == "" and "plant" not in out, out[-3000:]
+    assert rc == 0, out[-3000:]
+
+
+@pytest.mark.slow
+@pytest.mark.ros
+@pytest.mark.timeout(300)
+def test_a_second_controller_process_faults_the_bridge_and_blocks_enable():
+    """Two pose_control controller processes on one bridge: while the second exists the
+    bridge is in fault (zero output), ERROR in /diagnostics and its log naming both, and
+    enable is refused naming them; this test's own effort_command subscriber (as the
+    recorder or ``ros2 topic echo``) never counts as a publisher.  With the second one
+    stopped, enable succeeds."""
+    from diagnostic_msgs.msg import DiagnosticStatus
+    ns = "/two_ctl"
+    bridge = start_node("hw_bridge.bridge_node", ns, "-p", "backend:=sim")
+    first = start_node("pose_control.controller_node", ns, "-p", "robot:=fivebar")
+    second = None
+    probe = None
+    try:
+        probe = Probe(ns)
+        # enabled (auto_enable), in timeout without commands (this controller has no pose
+        # to act on); a VM stall of 100 ms may trip the DAQ's watchdog: an operator enables again
+        probe.wait(lambda: probe.values().get("effort_command_publishers") == f"1: {ns}/controller"
+                   and probe.state() is not None and probe.state().state != "disabled", 150,
+                   "the bridge started with one controller")
+        if not probe.state().accepting:
+            assert probe.call(f"{ns}/enable")[0], probe.state()
+        second = start_node("pose_control.controller_node", ns, "-p", "robot:=fivebar", "-r", "__node:=controller_b")
+        probe.wait(lambda: probe.state().state == "fault" and "publishers" in probe.state().reason, 150,
+                   "a fault on the second publisher")
+        fault = probe.state().reason
+        # the graph may name the second node a moment after its publisher matched
+        probe.wait(lambda: f"{ns}/controller_b" in probe.state().reason, 10, "the second node named")
+        reason = probe.state().reason
+        probe.wait(lambda: probe.diag[-1][0] == DiagnosticStatus.ERROR and "controller_b" in probe.diag[-1][1], 10,
+                   "ERROR in /diagnostics")
+        diag_message = probe.diag[-1][1]
+        refused = probe.call(f"{ns}/enable")
+        assert stop(second, signal.SIGINT) == 0, output_of(second)[-2000:]
+        probe.wait(lambda: probe.values().get("effort_command_publishers") == f"1: {ns}/controller", 30,
+                   "one publisher again")
+        enabled = probe.call(f"{ns}/enable")
+        probe.wait(lambda: probe.state().accepting, 10, "enabled again")
+    finally:
+        if probe is not None:
+            probe.close()
+        codes = [stop(p, signal.SIGINT) for p in (second, first, bridge) if p is not None]
+    out = output_of(bridge)
+    print(f"\nfault: {fault}\nthen: {reason}\nenable: {refused}; after the second stopped: {enabled}")
+    for text in (reason, diag_message, refused[1]):
+        assert f"{ns}/controller, {ns}/controller_b" in text, text
+    assert reason.startswith("2 publishers on /two_ctl/effort_command")
+    assert not refused[0] and refused[1].startswith("enable refused: 2 publishers")
+    assert enabled[0], enabled
+    assert any("ERROR" in line and f"{ns}/controller_b" in line for line in out.splitlines()), out[-3000:]
+    assert codes == [0] * len(codes), out[-3000:]

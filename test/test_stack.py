@@ -32,7 +32,7 @@ def env(domain):
 
 
 def bringup(tmp_path, domain, robot="fivebar", controller="computed_torque", mode="lockstep", duration=1.0,
-            extra=()):
+            extra=(), returncode=0):
     out = tmp_path / f"{robot}-{controller}-{mode}"
     cmd = [sys.executable, "-m", "stack_bringup.bringup", "--robot", robot, "--controller", controller,
            "--mode", mode, "--duration", str(duration), "--out", str(out), "--no-plots"]
@@ -40,8 +40,19 @@ def bringup(tmp_path, domain, robot="fivebar", controller="computed_torque", mod
         cmd += ["--param", p]
     proc = subprocess.run(cmd, env=env(domain), capture_output=True, text=True, timeout=600)
     doc = json.loads((out / "metrics.json").read_text())
-    assert proc.returncode == 0, (proc.stdout[-2000:], proc.stderr[-3000:], doc.get("error"), doc.get("logs"))
+    assert proc.returncode == returncode, (proc.stdout[-2000:], proc.stderr[-3000:], doc.get("error"),
+                                           doc.get("logs"))
     return doc
+
+
+def test_a_run_where_the_bridge_took_the_robot_from_the_controller_is_no_ok_run(tmp_path):
+    """The bridge's protection trips mid-run (a velocity limit below the trajectory's
+    joint speeds): the bringup's report and exit code say the run failed, and why."""
+    doc = bringup(tmp_path, 79, extra=["bridge:protection.velocity_limit:=[0.05, 0.05]"], returncode=1)
+    assert doc["error"].startswith("the bridge took the robot from the controller: fault: protection: joint q"), \
+        doc["error"]
+    assert "beyond its limit 0.05" in doc["error"]
+    assert doc["ros"]["diagnostics"]["hw_bridge"]["protection_trips"] == "1"
 
 
 def inprocess(robot, controller, duration, delay):
@@ -262,7 +273,10 @@ def stop(*procs):
 def test_killed_controller_zeroes_the_output_and_a_new_one_needs_enable(tmp_path):
     """Kill -9 the controller mid-run: the bridge zeroes the output within
     command_timeout + one cycle of the last command; with timeout_latch a restarted
-    controller drives again only after the enable service is called."""
+    controller drives again only after the enable service is called.  The killed
+    controller's publisher stays in the DDS graph until its lease runs out (20 s with
+    FastDDS's default), so with the new one the bridge sees two publishers on
+    effort_command: enable is refused, naming them, until the dead one is gone."""
     from rclpy.task import Future
     import rclpy
 
@@ -313,6 +327,15 @@ def test_killed_controller_zeroes_the_output_and_a_new_one_needs_enable(tmp_path
             w.wait_for_stamp(first_new + int(1e9))
             after = [e for s, e in w.efforts_after(first_new)]
             result["latched_zero"] = bool(after) and all(np.all(e == 0) for e in after)
+            refusals, t_kill = [], time.time()
+            while time.time() - t_kill < 60:
+                fut = w.call_enable()
+                wait_for(fut, 10)
+                if fut.done() and fut.result().success:
+                    break
+                refusals.append(fut.result().message if fut.done() else "no answer")
+                time.sleep(1.0)
+            result["refusals"] = refusals
             result["enables"], result["driving_again"], result["enable"] = enable_until_driving(w)
         except BaseException as exc:
             result["error"] = exc
@@ -333,11 +356,13 @@ def test_killed_controller_zeroes_the_output_and_a_new_one_needs_enable(tmp_path
         raise result["error"]
     print(f"output zero {result['zero_after_ns'] / 1e6:.2f} ms after the last command was applied "
           f"(timeout {timeout_s * 1e3} ms); enable calls until driving: {result.get('first_enables')} at the "
-          f"start, {result.get('enables')} after the restart")
+          f"start, {result.get('enables')} after the restart, after {len(result['refusals'])} refused while the "
+          f"killed controller was still in the graph: {result['refusals'][:1]}")
     # timeout + one cycle; + one more where two successive commands quantise to the same DAC
     # codes (the application sample found from the held effort is then one cycle early)
     assert result["zero_after_ns"] <= (timeout_s + 0.002) * 1e9 + 1e5, result
-    assert result["latched_zero"] and result["enable"] and result["driving_again"], result
+    assert result["latched_zero"] and result["enable"] and result["driving_again"], {k: v for k, v in result.items() if k != "new"}
+    assert all(m.startswith("enable refused: 2 publishers on /fivebar/effort_command") for m in result["refusals"])
     assert codes == [0] * len(codes)
 
 

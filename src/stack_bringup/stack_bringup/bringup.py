@@ -213,6 +213,15 @@ def run_stack(robot: str, controller: str, mode: str, duration: float, out: str,
     bad = {k: v for k, v in codes.items() if v != 0}
     if bad and status == "ok":
         status, why = "failed", f"non-zero exit codes {bad}"
+    diag = {}
+    for name, values in recorder.diagnostics.items():
+        key = name.lstrip("/")
+        if key.startswith(f"{robot}/"):
+            diag[key[len(robot) + 1:].split(":")[0]] = values
+    bridge = diag.get("hw_bridge", {})
+    if status == "ok" and any(bridge.get(k, "0") != "0" for k in ("protection_trips", "interlock_faults")):
+        # the robot was not under the controller's control for part of the run
+        status, why = "failed", f"the bridge took the robot from the controller: {bridge.get('_message', '')}"
     rec, missing = recorder.record(desc.chain)
     rec.controller = controller
     if controller != "adaptive":
@@ -221,11 +230,6 @@ def run_stack(robot: str, controller: str, mode: str, duration: float, out: str,
     rec.reason = why
     m = metrics(rec, desc.model.angular_pose_indices, desc.model.effort_units)
     m["missing_samples"] = missing
-    diag = {}
-    for name, values in recorder.diagnostics.items():
-        key = name.lstrip("/")
-        if key.startswith(f"{robot}/"):
-            diag[key[len(robot) + 1:].split(":")[0]] = values
     ros = {"mode": mode, "backend": backend, "wall_time_s": round(wall, 3),
            "samples_per_second": round(recorder.received / max(recorder.last_arrival - recorder.first_arrival,
                                                                 1e-9), 1),
