@@ -20,7 +20,8 @@ brake then takes it out along the direction of motion ``u``, with the effort the
 commands and the amplifiers give (``min(effort_limit, peak current)``, per joint ``F_i``;
 an amplifier's I^2 t fold-back, after seconds at high current, is not modelled) less
 gravity's push along ``u``.  For the damping brake
-``tau = -D q_dot`` (saturated at ``F``), the one-dimensional motion
+``tau = -D q_dot + g_q`` (saturated at ``F``; ``g_q`` the model's gravity, which the
+brake also holds with ``protection.hold``), the one-dimensional motion
 ``m_u s_dot = -min(D_u s, F_u)`` stops after::
 
     s <= v_s:  m_u s / D_u                                     v_s = F_u / D_u
@@ -70,6 +71,7 @@ def _step(q, v, q_prev, gap, dt, buf, off, have_state, force, damping, gq, vlim,
           t_react, coast, stop):
     """The numbers of one check (see the module docstring), compiled: one call per sample.
 
+    ``gap``: samples since ``q_prev`` (0: none usable, the filtered ``v`` is used).
     Writes the predicted stop into ``stop``; returns (finding, joint index, braking
     distance along the motion, speed, largest |v_i| / vlim_i).  ``coast`` > 0: the zero
     brake (the mechanism coasts that long); ``lo``/``hi`` empty: no position check."""
@@ -87,7 +89,7 @@ def _step(q, v, q_prev, gap, dt, buf, off, have_state, force, damping, gq, vlim,
     # the velocity of the prediction: the difference over the last samples (1 ms of lag)
     vd = np.empty(n)
     for i in range(n):
-        vd[i] = (q[i] - q_prev[i]) / (gap * dt) if 0 < gap <= 5 else v[i]
+        vd[i] = (q[i] - q_prev[i]) / (gap * dt) if gap > 0 else v[i]
     s2 = 0.0
     for i in range(n):
         s2 += vd[i] * vd[i]
