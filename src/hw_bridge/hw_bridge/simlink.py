@@ -28,7 +28,10 @@ Without a handler the frames for the DAQ are queued on the DAQ end, whose ``recv
 returns them, so an emulator may also serve the link from a thread of its own
 (``EmulatedDevice.start``).  :meth:`SimLink.open_node` adds a third node to the bus: it
 receives every frame that the others send, and what it sends reaches both (tests use
-it as a sniffer, or to put frames on the bus that nobody should send).
+it as a sniffer, or to put frames on the bus that nobody should send).  ``echo=True``
+makes the link hand every sender its own frames back, as ``udp_multicast`` does (not
+to a DAQ served inline, whose frames are sent from inside its handler); tests use it
+to put an echoing bus under a flood without python-can's copy of every frame.
 
 A real bus, or ``sim_device`` as its own process, uses python-can's interfaces
 (``backend:=hardware``); this link exists only inside one process.
@@ -56,6 +59,11 @@ class SimLinkBus(can.BusABC):
         self._inbox = inbox
         self.channel_info = f"simlink {link.name} ({end} end)"
         super().__init__(channel=f"{link.name}:{end}", **kwargs)
+
+    @property
+    def echoes_own_frames(self) -> bool:
+        """Read by hw_bridge.transport: does this bus hand its own frames back?"""
+        return self._link.echo
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
         if self._is_shutdown:
@@ -91,9 +99,10 @@ class SimLink:
     frame handler.  ``fd`` is accepted for symmetry with real buses: the link carries
     classic and FD frames alike."""
 
-    def __init__(self, name: str | None = None, fd: bool = False):
+    def __init__(self, name: str | None = None, fd: bool = False, echo: bool = False):
         self.name = name or f"simlink-{next(_LINKS)}"
         self.fd = bool(fd)
+        self.echo = bool(echo)
         self._handler = None
         self._daq_open = True
         self._others: tuple[SimLinkBus, ...] = ()
@@ -113,6 +122,8 @@ class SimLink:
         return bus
 
     def _deliver(self, sender: SimLinkBus, msg: can.Message) -> None:
+        if self.echo and (sender is not self.daq_bus or self._handler is None):
+            sender._inbox.put(msg)
         for bus in self._others:
             if bus is not sender:
                 bus._inbox.put(msg)
