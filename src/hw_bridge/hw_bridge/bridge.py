@@ -23,6 +23,14 @@ thread); before each SYNC the bridge re-sends the held command (or zeros) if no
 command set went out during the period, so the DAQ's watchdog sees one command set
 per period.  Nothing here raises on bad input from the bus or the network: it is
 counted, and bus problems put the bridge in ``fault``.
+
+Whatever arrives on the bus, the bridge's own transmissions stay on its schedule
+(docs/PROTOCOL.md, "Echoes, other transmitters, and what a frame can make the bridge
+send"): a fault sends one ESTOP and one zero set on the transition and then only
+repeats ESTOP with the heartbeat; the loop takes at most :data:`RX_BUDGET` frames per
+tick; the handshake with the DAQ runs in the loop thread, never in the caller's.  The
+transport drops the bridge's own echoes, so a frame with one of the bridge's own
+identifiers that does reach it was sent by someone else: a second commander.
 """
 from __future__ import annotations
 
@@ -62,6 +70,12 @@ REJECT_REASONS = ("length", "nonfinite", "layout", "stamp", "stale", "future", "
 
 
 APPLYING_WINDOW = 5    # samples: the loop is "closed" while one of the last 5 commands was applied
+#: frames the loop takes from the bus per tick at most (the handshake: per 10 ms); a
+#: 1 Mbit/s bus carries at most ~18 frames per ms, so only a flood beyond any real bus
+#: (or a backlog after a stall) reaches it, and the rest waits for the next tick
+RX_BUDGET = 64
+#: causes of one fault that are logged (the first is the reason); further ones are counted only
+MAX_FAULT_CAUSES = 8
 
 
 class BridgeConfigError(ValueError):
@@ -214,7 +228,8 @@ class BridgeCore:
         self._cmd_event = threading.Event()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
-        self._running = False
+        self._started = False             # start() was called
+        self._running = False             # the handshake is over: commands and enable accepted
         self._shut = False
         # state
         self.state = DISABLED
@@ -267,6 +282,10 @@ class BridgeCore:
         self.device_status: dict = {}
         self.device_seen = threading.Event()
         self.last_device_error = ""
+        # other transmitters of the bridge's identifiers (own echoes never get here)
+        self.foreign_frames = 0
+        self.last_foreign = ""
+        self._fault_causes: dict[str, str] = {}     # kind -> reason, of the present fault
         # statistics
         w = config.stats_window
         self.period_stats = RollingStats(w)
@@ -279,7 +298,8 @@ class BridgeCore:
             "commands_received", "commands_applied", "commands_rejected", "commands_saturated",
             "commands_ignored_state", "lockstep_ignored", "lockstep_timeouts", "timeouts", "resumes",
             "limit_clamps", "estops", "faults", "malformed_frames", "unknown_frames", "bus_errors",
-            "device_errors", "current_limited_samples", "command_sets_sent", "internal_errors")}
+            "device_errors", "current_limited_samples", "command_sets_sent", "internal_errors",
+            "rx_budget_exhausted")}
         self.rejected = {k: 0 for k in REJECT_REASONS}
         self._t_started = None
         self._auto_enable_pending = False
@@ -287,20 +307,40 @@ class BridgeCore:
 
     # ================================================================ public API
     def start(self, run_loop: bool = True) -> None:
-        """Handshake with the DAQ and start the loop thread (once).
+        """Start the loop thread (once), which first does the handshake with the DAQ.
 
-        ``run_loop=False`` (tests): no thread; drive realtime samples with :meth:`cycle`."""
+        Returns at once: the handshake (CONTROL(enable=0), then up to ``startup_timeout``
+        for the DAQ's DEVICE_STATUS) runs in the loop thread, so the caller (the node's
+        main thread, which then runs the executor) never waits on the bus.  Until it is
+        over the bridge is ``disabled`` ("starting") and refuses commands and enable.
+        ``run_loop=False`` (tests): the handshake in the caller's thread and no loop
+        thread; drive realtime samples with :meth:`cycle`."""
         with self._lock:
-            if self._running or self._shut:
+            if self._started or self._shut:
                 return
-            self._running = True
+            self._started = True
             self._set_state(DISABLED, "starting")
-            self._send(P.CONTROL.frame([0, int(self.cfg.lockstep), int(self.cfg.fd), self.n, self.period_us]))
-        # the DAQ answers CONTROL with DEVICE_STATUS
-        deadline = self._clock() + int(self.cfg.startup_timeout * 1e9)
-        while not self.device_seen.is_set() and self._clock() < deadline and self.state != FAULT:
-            self._drain(timeout=0.01)
+        if not run_loop:
+            self._handshake()
+            return
+        self._thread = threading.Thread(target=self._guarded, args=(self._main,), name="hw_bridge_loop", daemon=True)
+        self._thread.start()
+
+    def _handshake(self) -> None:
+        """CONTROL(enable=0) and the DAQ's DEVICE_STATUS in answer (bounded: ``startup_timeout``,
+        :data:`RX_BUDGET` frames per 10 ms, and :meth:`stop`)."""
         with self._lock:
+            self._send(P.CONTROL.frame([0, int(self.cfg.lockstep), int(self.cfg.fd), self.n, self.period_us]))
+        deadline = self._clock() + int(self.cfg.startup_timeout * 1e9)
+        while (not self.device_seen.is_set() and self._clock() < deadline and self.state != FAULT
+               and not self._stop.is_set()):
+            t0 = self._clock()
+            if self._drain(timeout=0.01) >= RX_BUDGET:
+                self._stop.wait(max(0.0, 0.01 - (self._clock() - t0) / 1e9))
+        if self._stop.is_set():
+            return
+        with self._lock:
+            self._running = not self._shut
             if self.state != FAULT:
                 if not self.device_seen.is_set():
                     self._fault(f"no DEVICE_STATUS from the DAQ within {self.cfg.startup_timeout} s "
@@ -310,13 +350,15 @@ class BridgeCore:
                     # enabled by the loop thread at its first tick, so that the DAQ's
                     # watchdog starts when command sets are already flowing
                     self._auto_enable_pending = bool(self.cfg.auto_enable)
-        self._t_started = time.monotonic()
-        self._mono0 = self._clock()
-        if not run_loop:
-            return
-        target = self._run_lockstep if self.cfg.lockstep else self._run_realtime
-        self._thread = threading.Thread(target=self._guarded, args=(target,), name="hw_bridge_loop", daemon=True)
-        self._thread.start()
+            self._t_started = time.monotonic()
+            self._mono0 = self._clock()
+
+    def _main(self) -> None:
+        """The loop thread: scheduling, the handshake, then the loop of the mode."""
+        self._setup_thread()
+        self._handshake()
+        if not self._stop.is_set():
+            (self._run_lockstep if self.cfg.lockstep else self._run_realtime)()
 
     def stop(self) -> None:
         """Stop the loop thread (the bus stays open)."""
@@ -484,7 +526,9 @@ class BridgeCore:
                                            else (self._clock() - self._last_cmd_mono) / 1e6),
                    "can": dict(self.transport.counters(), bus_load=self.transport.busy_time / elapsed,
                                bus_state=self.transport.state, interface=self.transport.name,
-                               layout="fd" if self.cfg.fd else "classic"),
+                               layout="fd" if self.cfg.fd else "classic",
+                               foreign_commander=self.foreign_frames, foreign_last=self.last_foreign),
+                   "fault_causes": list(self._fault_causes.values()) if self.state == FAULT else [],
                    "device": dict(self.device_status,
                                   state=P.DEVICE_STATE_NAMES.get(self.device_state, "unknown"),
                                   last_error=self.last_device_error),
@@ -576,15 +620,24 @@ class BridgeCore:
         self._set_state(ENABLED, "enabled")
         return True
 
-    def _fault(self, reason: str) -> None:
-        self.c["faults"] += 1
+    def _fault(self, reason: str, kind: str | None = None) -> None:
+        """Enter ``fault``: on the transition (counted in ``faults``) one ESTOP and one zero
+        set, and ``reason`` is logged and kept.  While faulted, a further cause sends
+        nothing; it is logged once per ``kind`` (at most :data:`MAX_FAULT_CAUSES` kinds)
+        and listed in ``fault_causes``.  So a stream of bad frames never makes the bridge
+        send more than its schedule (the loop keeps sending zero sets, and ESTOP with the
+        heartbeat)."""
         self._held_effort = None
+        kind = kind or reason
         if self.state != FAULT:
+            self.c["faults"] += 1
+            self._fault_causes = {kind: reason}
             self._set_state(FAULT, reason, level=logging.ERROR)
-        else:
-            self.reason = reason
-        self._send(P.ESTOP.frame([P.ESTOP_SOURCES["bridge_fault"]]), fault_on_error=False)
-        self._zero_output()
+            self._send(P.ESTOP.frame([P.ESTOP_SOURCES["bridge_fault"]]), fault_on_error=False)
+            self._zero_output()
+        elif kind not in self._fault_causes and len(self._fault_causes) < MAX_FAULT_CAUSES:
+            self._fault_causes[kind] = reason
+            self._event(logging.ERROR, f"fault, and also: {reason}")
 
     def _hold_codes(self) -> list:
         """The keep-alive set: the held command if fresh (through the joint-limit clamp of
@@ -603,19 +656,24 @@ class BridgeCore:
         return self._zero_codes
 
     # ------------------------------------------------------------ frames in
-    def _drain(self, timeout: float = 0.0) -> None:
-        """Process everything already received (or wait up to ``timeout`` for one)."""
-        while True:
+    def _drain(self, timeout: float = 0.0, budget: int = RX_BUDGET) -> int:
+        """Process the frames already received (waiting up to ``timeout`` for the first),
+        at most ``budget`` of them; returns how many."""
+        n = 0
+        while n < budget:
             try:
                 msg = self.transport.recv(timeout)
             except TransportError as exc:
                 with self._lock:
-                    self._fault(f"CAN receive failed: {exc}")
-                return
+                    self._fault(f"CAN receive failed: {exc}", kind="recv")
+                return n
             if msg is None:
-                return
+                return n
+            n += 1
             self._frame(msg, None)
             timeout = 0.0
+        self.c["rx_budget_exhausted"] += 1
+        return n
 
     def _frame(self, msg, k):
         """Handle one received frame; returns (group, decoded) for a feedback frame
@@ -628,19 +686,28 @@ class BridgeCore:
                 return group, self._fb_decode[group](msg.data)
             if msg.is_error_frame:
                 self.c["bus_errors"] += 1
-                self._fault(f"CAN error frame received (id 0x{msg.arbitration_id:x})")
+                self._fault(f"CAN error frame received (id 0x{msg.arbitration_id:x})", kind="error_frame")
                 return None
             codec = None if msg.is_extended_id else P.BY_ID.get(msg.arbitration_id)
-            if codec is None or codec.sender != P.DAQ:
+            if codec is not None and codec.sender == P.BRIDGE:
+                # the transport drops our own echoes: someone else sends the bridge's frames
+                self.foreign_frames += 1
+                self.last_foreign = (f"{codec.name} frame 0x{codec.frame_id:03x} ({len(msg.data)} bytes"
+                                     f"{', remote' if msg.is_remote_frame else ''})")
+                self._fault(f"second commander on the bus: {codec.name} frame 0x{codec.frame_id:03x} "
+                            "not sent by this bridge", kind="foreign_commander")
+                return None
+            if codec is None:
                 self.c["unknown_frames"] += 1
                 if not self.cfg.ignore_unknown_ids:
                     self._fault(f"unknown frame id 0x{msg.arbitration_id:x} on the bus "
-                                "(can.ignore_unknown_ids to tolerate)")
+                                "(can.ignore_unknown_ids to tolerate)", kind="unknown_id")
                 return None
             if not codec.accepts(msg):
                 self.c["malformed_frames"] += 1
                 self._fault(f"malformed {codec.name} frame: {len(msg.data)} bytes, fd={msg.is_fd}, "
-                            f"remote={msg.is_remote_frame} (expected {codec.length} bytes, fd={codec.is_fd})")
+                            f"remote={msg.is_remote_frame} (expected {codec.length} bytes, fd={codec.is_fd})",
+                            kind="malformed")
                 return None
             group = self.layout.feedback_index.get(codec.frame_id)
             if group is not None:
@@ -656,7 +723,7 @@ class BridgeCore:
                 # a DAQ frame of the other layout (FD vs classic): configuration mismatch
                 self.c["malformed_frames"] += 1
                 self._fault(f"{codec.name} received but the bridge uses the "
-                            f"{'FD' if self.cfg.fd else 'classic'} layout (can.fd)")
+                            f"{'FD' if self.cfg.fd else 'classic'} layout (can.fd)", kind="layout")
             return None
 
     def _on_status(self, v: dict):
@@ -675,7 +742,7 @@ class BridgeCore:
         self.c["device_errors"] += 1
         name = P.ERROR_NAMES.get(v["code"], f"code {v['code']}")
         self.last_device_error = f"{name} (detail {v['detail']}, frame 0x{v['frame_id']:x})"
-        if self.state in (ENABLED, TIMEOUT) or name in ("plant_failure", "axes_mismatch"):
+        if self.state in (ENABLED, TIMEOUT) or name in ("plant_failure", "axes_mismatch", "second_daq"):
             self._fault(f"DAQ error: {self.last_device_error}")
 
     # ------------------------------------------------------------ one sample
@@ -705,6 +772,11 @@ class BridgeCore:
             self._last_hb = t
             self._hb_counter = (self._hb_counter + 1) & 0xFF
             self._send(P.HEARTBEAT.frame([self.state, self._hb_counter]))
+            if self.state in (FAULT, ESTOP):
+                # the ESTOP keep-alive: a DAQ that missed the ESTOP, or was restarted, is
+                # latched again within one heartbeat period
+                self._send(P.ESTOP.frame([P.ESTOP_SOURCES["bridge_fault" if self.state == FAULT else "operator"]]),
+                           fault_on_error=False)
             if self.transport.state == "error":
                 self._fault("CAN bus off (interface reports error state)")
 
@@ -731,14 +803,22 @@ class BridgeCore:
         waited = 0
         clock = self._clock
         recv = self.transport.recv
-        while k in inflight:
+        budget = RX_BUDGET
+        # wait for the feedback of k until the deadline; then (or once it is complete) take
+        # only what is already queued, so that each tick ends with the queue read empty;
+        # at most RX_BUDGET frames in all
+        while True:
+            if budget <= 0:
+                self.c["rx_budget_exhausted"] += 1
+                break
+            budget -= 1
             t0 = clock()
-            remaining = deadline_ns - t0
+            remaining = deadline_ns - t0 if k in inflight else 0
             try:
                 msg = recv(remaining / 1e9 if remaining > 0 else 0.0)
             except TransportError as exc:
                 with self._lock:
-                    self._fault(f"CAN receive failed: {exc}")
+                    self._fault(f"CAN receive failed: {exc}", kind="recv")
                 break
             finally:
                 waited += clock() - t0
@@ -864,7 +944,6 @@ class BridgeCore:
             time.sleep(min(rem, 50_000_000) / 1e9)
 
     def _run_realtime(self):
-        self._setup_thread()
         dt = self.dt_ns
         mono0 = self._mono0
         k = 0
@@ -913,7 +992,6 @@ class BridgeCore:
         return (done[-1] if done and done[-1].k == k else None), waited
 
     def _run_lockstep(self):
-        self._setup_thread()
         timeout_ns = int(self.cfg.lockstep_timeout * 1e9)
         k = 0
         sample = None

@@ -498,8 +498,10 @@ def diagnostic_values(snap: dict) -> list[tuple[str, str]]:
     for k, v in snap["rejected"].items():
         out.append((f"rejected_{k}", str(v)))
     can = snap["can"]
-    for k in ("frames_sent", "frames_received", "send_errors", "recv_errors", "error_frames"):
+    for k in ("frames_sent", "frames_received", "send_errors", "recv_errors", "error_frames", "own_echoes",
+              "foreign_commander", "foreign_last"):
         out.append((f"can_{k}", str(can[k])))
+    out.append(("fault_causes", "; ".join(snap["fault_causes"])))
     out.append(("can_bus_load_percent", f"{100.0 * can['bus_load']:.1f}"))
     out.append(("can_bus_state", can["bus_state"]))
     out.append(("can_layout", can["layout"]))

@@ -11,6 +11,10 @@ motors and the robot, answering on a CAN bus the way the lab's hardware does.
   same code the in-process simulation runs.
 * Its own watchdog: no complete command set for ``watchdog_timeout`` -> outputs 0 V,
   state ``watchdog`` (latched until a CONTROL frame enables again), an error frame.
+* One DAQ per bus: its own frames echoed back by the interface are dropped by the
+  transport (counted, ``own_echoes``); a DAQ-side frame it did not send means a
+  second DAQ on the bus -> outputs 0 V, state ``fault`` (until a CONTROL frame
+  enables again), one ``DEVICE_ERROR(second_daq)`` and one log line naming the frame.
 
 Timing (docs/PROTOCOL.md): the counters are latched when SYNC arrives and
 answered with the feedback frames.  ``realtime``: the robot advances by the wall
@@ -149,6 +153,8 @@ class EmulatedDevice:
         self.estops = 0
         self.malformed_frames = 0
         self.unknown_frames = 0
+        self.foreign_daq_frames = 0
+        self._foreign_fault = False       # faulted for a second DAQ since the last enable
         self.bus_errors = 0
         self.send_errors = 0
         self.internal_errors = 0
@@ -197,9 +203,11 @@ class EmulatedDevice:
     def counters(self) -> dict:
         with self._lock:
             self._flush()
-        return {k: getattr(self, k) for k in (
+        out = {k: getattr(self, k) for k in (
             "syncs", "command_sets", "incomplete_sets", "watchdog_trips", "estops", "malformed_frames",
-            "unknown_frames", "bus_errors", "send_errors", "internal_errors", "errors_sent")}
+            "unknown_frames", "foreign_daq_frames", "bus_errors", "send_errors", "internal_errors", "errors_sent")}
+        out["own_echoes"] = self.transport.own_echoes
+        return out
 
     # ---------------------------------------------------------------- frames in
     def handle(self, msg, now: float | None = None) -> None:
@@ -239,14 +247,37 @@ class EmulatedDevice:
             self.bus_errors += 1
             return
         codec = None if msg.is_extended_id else P.BY_ID.get(msg.arbitration_id)
+        if codec is not None and codec.sender == P.DAQ:
+            self._second_daq(codec, msg, now)
+            return
         if codec is None or codec.sender != P.BRIDGE:
+            self.unknown_frames += 1
+            return
+        handler = self._handlers.get(codec.frame_id)
+        if handler is None:
+            # a command frame for axes this DAQ does not have (the CONTROL axis check
+            # reports the mismatch): nothing to do with it
             self.unknown_frames += 1
             return
         if not codec.accepts(msg):
             self.malformed_frames += 1
             self._error(now, "malformed_frame", detail=min(len(msg.data), 255), frame_id=msg.arbitration_id)
             return
-        self._handlers[codec.frame_id](codec, msg.data, now)
+        handler(codec, msg.data, now)
+
+    def _second_daq(self, codec, msg, now):
+        """A DAQ-side frame this DAQ did not send (its own echoes never get here)."""
+        self.foreign_daq_frames += 1
+        if self._foreign_fault:
+            return                      # once per enable: nothing more is sent
+        self._foreign_fault = True
+        self.last_error = (f"second DAQ on the bus: {codec.name} frame 0x{codec.frame_id:03x} "
+                           "not sent by this DAQ")
+        LOG.error("%s: %s; outputs 0 V", self.name, self.last_error)
+        if not self.lockstep:
+            self._advance_to(now)
+        self._fault(now)
+        self._error(now, "second_daq", detail=0, frame_id=codec.frame_id, force=True)
 
     def _on_sync(self, codec, data, now):
         sample = codec.decode(data)[0]
@@ -347,6 +378,7 @@ class EmulatedDevice:
                 if self.state != P.DEV_ENABLED:
                     self._braked = self.holding_brake
                 self.state = P.DEV_ENABLED
+                self._foreign_fault = False
                 self._codes = [0] * self.n
                 self._pending = {}
                 self._pending_seq = -1
@@ -471,8 +503,8 @@ class EmulatedDevice:
         self._codes = [0] * self.n
         self._update_output()
 
-    def _error(self, now, code: str, detail: int, frame_id: int):
-        if now - self._last_error_time < 1e-3:
+    def _error(self, now, code: str, detail: int, frame_id: int, force: bool = False):
+        if now - self._last_error_time < 1e-3 and not force:
             return                      # at most one error frame per millisecond
         self._last_error_time = now
         self.errors_sent += 1
@@ -490,7 +522,7 @@ class EmulatedDevice:
             if lim:
                 mask |= 1 << i
         self._ilim_since_status = list(self._ilim_now)
-        rx_errors = (self.malformed_frames + self.unknown_frames) & 0xFFFF
+        rx_errors = (self.malformed_frames + self.unknown_frames + self.foreign_daq_frames) & 0xFFFF
         self._send(P.DEVICE_STATUS.frame([self.state, 1, int(self.lockstep), int(self.fd), self.n,
                                           self.watchdog_trips & 0xFFFF, rx_errors, mask]))
 

@@ -5,15 +5,22 @@
   checked exactly, on any number of axes (:func:`six_axis_device`: the 6-axis frame
   layout, two command and three feedback frames, without the Hexapod's model);
 * :class:`FakeClock`, :func:`drain`, :func:`command_sets` - a clock under the test's
-  control and helpers that read what went over the bus.
+  control and helpers that read what went over the bus;
+* :func:`flood_frames`, :func:`bridge_could_send` - frames nobody but a second
+  commander or a broken node sends (the bridge's identifiers with content the bridge
+  never sends, unknown identifiers, malformed frames), and the test that tells them
+  from the bridge's own on a sniffer.
 
 The production device always takes the robot's model from
 ``robot_models.description.load_description``.
 """
 from __future__ import annotations
 
+import functools
 import math
+import random
 
+import can
 import numpy as np
 
 from robot_models.signal_chain import ActuatorSpec, DaqSpec, SignalChain
@@ -118,3 +125,91 @@ def six_axis_device(transport, **kwargs):
     return EmulatedDevice(chain, plant, home, transport, **kwargs), chain, home
 
 
+
+
+def flood_frames(count: int, seed: int = 0, fd: bool = False) -> list:
+    """``count`` frames that no well-behaved node sends, in a fixed pseudo-random mix:
+
+    * the bridge's identifiers with content :func:`bridge_could_send` rejects: ESTOP
+      from source 255, CONTROL for 0 axes at 0 us, HEARTBEAT in state 255, command
+      frames with DAC words of -32768 (the bridge sends 14-bit codes);
+    * unknown identifiers, standard and extended, 0-8 random bytes;
+    * malformed frames: known identifiers (the bridge's and the DAQ's) with a wrong
+      length, as remote frames, with the wrong FD flag (``fd``: the sender's bus
+      carries FD frames), and error frames.
+
+    None is a well-formed DAQ frame (which the bridge would take as the DAQ's)."""
+    rng = random.Random(seed)
+    known = sorted(P.BY_ID)
+    bridge_cmd = [c for c in P.CODECS.values() if c.sender == P.BRIDGE and any(x.startswith("dac_") for x in c.signals)
+                  and (fd or not c.is_fd)]
+    unknown_ids = [i for i in range(0x800) if i not in P.BY_ID]
+
+    def std(frame_id, data, **kw):
+        return can.Message(arbitration_id=frame_id, data=data, is_extended_id=False, **kw)
+
+    def impossible():
+        which = rng.randrange(4)
+        if which == 0:
+            return std(P.ESTOP.frame_id, bytes([255]))
+        if which == 1:
+            return std(P.CONTROL.frame_id, P.CONTROL.encode([0, 0, 0, 0, 0]))
+        if which == 2:
+            return std(P.HEARTBEAT.frame_id, P.HEARTBEAT.encode([255, rng.randrange(256)]))
+        c = rng.choice(bridge_cmd)
+        values = [-32768 if name.startswith("dac_") else rng.randrange(256) for name in c.signals]
+        return P.make_message(c, c.encode(values))
+
+    def unknown():
+        data = bytes(rng.randrange(256) for _ in range(rng.randrange(9)))
+        if rng.random() < 0.5:
+            return std(rng.choice(unknown_ids), data)
+        return can.Message(arbitration_id=rng.randrange(1 << 29), data=data, is_extended_id=True)
+
+    def malformed():
+        frame_id = rng.choice(known)
+        codec = P.BY_ID[frame_id]
+        which = rng.randrange(8)
+        if which == 0:
+            return can.Message(arbitration_id=frame_id, is_error_frame=True)
+        if which == 1:
+            return std(frame_id, b"", is_remote_frame=True, dlc=codec.length if codec.length <= 8 else 0)
+        if which == 2 and fd and not codec.is_fd:
+            return std(frame_id, bytes(12), is_fd=True)
+        length = codec.length
+        while length == codec.length:
+            length = rng.randrange(9)
+        return std(frame_id, bytes(rng.randrange(256) for _ in range(length)))
+
+    kinds = (impossible, unknown, malformed)
+    return [kinds[i % 3]() for i in range(count)]
+
+
+def bridge_could_send(msg, n: int, fd: bool = False, dac_bits: int = 14) -> bool:
+    """Could the bridge of an ``n``-axis robot have sent ``msg``?  (Its frames, well
+    formed, with content it sends: none of :func:`flood_frames` passes.)"""
+    if msg.is_extended_id or msg.is_remote_frame or msg.is_error_frame:
+        return False
+    codec = P.BY_ID.get(msg.arbitration_id)
+    if codec is None or codec.sender != P.BRIDGE or not codec.accepts(msg):
+        return False
+    if codec is P.SYNC:
+        return True
+    v = codec.decode_dict(msg.data)
+    if codec is P.ESTOP:
+        return v["source"] in P.ESTOP_SOURCES.values()
+    if codec is P.CONTROL:
+        return v["axes"] == n and 100 <= v["period_us"] <= 60000
+    if codec is P.HEARTBEAT:
+        return v["state"] in P.BRIDGE_STATE_NAMES
+    layout = _layout(n, fd)
+    group = layout.command_index.get(codec.frame_id)
+    if group is None:
+        return False
+    lim = 1 << (dac_bits - 1)
+    return all(-lim <= c < lim for c in layout.decode_command(group, msg.data)[1])
+
+
+@functools.lru_cache(maxsize=None)
+def _layout(n: int, fd: bool) -> P.AxisLayout:
+    return P.AxisLayout(n, fd)

@@ -15,11 +15,12 @@ from robot_models.description import load_description
 
 from hw_bridge.bridge import BridgeConfig, BridgeCore
 from hw_bridge.device import device_from_description
-from hw_bridge.testing import six_axis_device
+from hw_bridge.testing import FakeClock, six_axis_device
 from hw_bridge.simlink import SimLink
 from hw_bridge.transport import Transport, open_bus
 
 _channels = itertools.count()
+SLOW_DAQ = {"watchdog_timeout": 30.0}
 
 
 @pytest.fixture(scope="session")
@@ -42,16 +43,19 @@ def make_pair(channel, fivebar):
     made = []
 
     def factory(robot="fivebar", start=True, run_loop=True, clock_ns=None, on_sample=None,
-                device_kw=None, stamp0_ns=0, link="virtual", **cfg_kw):
+                device_kw=None, stamp0_ns=0, link="virtual", echo=False, **cfg_kw):
         """``link``: "virtual" (python-can's bus, the DAQ on its own thread) or "inline"
-        (hw_bridge.simlink, the DAQ answering in the sender's thread, as backend:=sim)."""
+        (hw_bridge.simlink, the DAQ answering in the sender's thread, as backend:=sim).
+        ``echo`` (virtual): the bridge's and the DAQ's buses hand them their own frames
+        back, as udp_multicast does."""
         device_kw = dict(device_kw or {})
         fd = cfg_kw.get("fd", False)
+        own = {"receive_own_messages": True} if echo else {}
         if link == "inline":
             sim = SimLink(channel, fd)
             dev_bus = Transport(sim.daq_bus, fd=fd)
         else:
-            dev_bus = open_bus("virtual", channel, fd=fd)
+            dev_bus = open_bus("virtual", channel, fd=fd, options=own)
         if robot == "fivebar":
             dev = device_from_description(fivebar, dev_bus, fd=fd, **device_kw)
             chain, home, names = fivebar.chain, fivebar.model.home(), fivebar.model.joint_names
@@ -65,7 +69,7 @@ def make_pair(channel, fivebar):
             bus = Transport(sim.bridge_bus, fd=fd)
         else:
             sniffer = open_bus("virtual", channel, fd=fd)
-            bus = open_bus("virtual", channel, fd=fd)
+            bus = open_bus("virtual", channel, fd=fd, options=own)
         kwargs = {} if clock_ns is None else {"clock_ns": clock_ns}
         core = BridgeCore(cfg, bus, on_sample=on_sample, stamp0_ns=stamp0_ns, **kwargs)
         if link == "inline":
@@ -82,3 +86,28 @@ def make_pair(channel, fivebar):
         core.shutdown()
         dev.stop()
         sniffer.shutdown()
+
+
+@pytest.fixture
+def rt(make_pair):
+    """A realtime 6-axis core driven by hand: returns (core, dev, sniffer, clock, step).
+
+    The emulated DAQ answers from its own thread; its watchdog is set long so that a
+    slow test machine cannot trip it (the watchdog has its own tests in test_device.py)."""
+    def build(**kw):
+        clock = FakeClock()
+        kw.setdefault("auto_enable", True)
+        kw.setdefault("feedback_timeout", 1.0)          # real seconds: the fake clock does not move
+        core, dev, sniffer = make_pair(robot=6, run_loop=False, clock_ns=clock, device_kw=SLOW_DAQ, **kw)
+        state = {"k": 0}
+
+        def step(n=1):
+            last = None
+            for _ in range(n):
+                last, _ = core.cycle(state["k"], clock())
+                state["k"] += 1
+                clock.advance(1e-3)
+            return last
+
+        return core, dev, sniffer, clock, step
+    return build

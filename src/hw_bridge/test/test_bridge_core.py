@@ -19,28 +19,6 @@ MS = 1_000_000
 SLOW_DAQ = {"watchdog_timeout": 30.0}
 
 
-@pytest.fixture
-def rt(make_pair):
-    """A realtime 6-axis core driven by hand: returns (core, dev, sniffer, clock, step)."""
-    def build(**kw):
-        clock = FakeClock()
-        kw.setdefault("auto_enable", True)
-        kw.setdefault("feedback_timeout", 1.0)          # real seconds: the fake clock does not move
-        core, dev, sniffer = make_pair(robot=6, run_loop=False, clock_ns=clock, device_kw=SLOW_DAQ, **kw)
-        state = {"k": 0}
-
-        def step(n=1):
-            last = None
-            for _ in range(n):
-                last, _ = core.cycle(state["k"], clock())
-                state["k"] += 1
-                clock.advance(1e-3)
-            return last
-
-        return core, dev, sniffer, clock, step
-    return build
-
-
 def last_set(sniffer):
     sets = command_sets(drain(sniffer, 0.05), 6)
     return sets[-1][1] if sets else None
@@ -173,15 +151,18 @@ def test_lost_feedback_faults_after_n_samples(rt):
     assert command_sets(frames, 6)[-1][1] == [0] * 6
 
 
-@pytest.mark.parametrize("junk, why", [
-    (can.Message(arbitration_id=0x555, data=b"\x01", is_extended_id=False), "unknown frame"),
-    (can.Message(arbitration_id=P.CODECS["FB_A"].frame_id, data=b"\x00" * 5, is_extended_id=False), "malformed"),
-    (can.Message(arbitration_id=P.SYNC.frame_id, data=b"\x00", is_extended_id=False), "unknown frame"),
+@pytest.mark.parametrize("junk, why, daq", [
+    (can.Message(arbitration_id=0x555, data=b"\x01", is_extended_id=False), "unknown frame", P.DEV_ESTOP),
+    # a DAQ-side id the DAQ did not send: the DAQ takes it for a second DAQ and faults itself
+    (can.Message(arbitration_id=P.CODECS["FB_A"].frame_id, data=b"\x00" * 5, is_extended_id=False), "malformed",
+     P.DEV_FAULT),
+    (can.Message(arbitration_id=P.SYNC.frame_id, data=b"\x00", is_extended_id=False),
+     "second commander on the bus: SYNC frame 0x080 not sent by this bridge", P.DEV_ESTOP),
     (can.Message(arbitration_id=P.CODECS["FD_FB"].frame_id, data=bytes(24), is_fd=True, is_extended_id=False),
-     "layout"),
-    (can.Message(is_error_frame=True, arbitration_id=0x40), "error frame"),
+     "layout", P.DEV_FAULT),
+    (can.Message(is_error_frame=True, arbitration_id=0x40), "error frame", P.DEV_ESTOP),
 ])
-def test_bad_frames_fault_with_zero_output(rt, channel, junk, why):
+def test_bad_frames_fault_with_zero_output(rt, channel, junk, why, daq):
     core, dev, sniffer, clock, step = rt()
     step(2)                                   # realtime auto-enable follows the first sample
     core.submit(core.stamp_of(1), np.ones(6))
@@ -192,7 +173,8 @@ def test_bad_frames_fault_with_zero_output(rt, channel, junk, why):
     assert snap["state"] == "fault" and why in snap["reason"], snap["reason"]
     assert last_set(sniffer) == [0] * 6
     step(3)
-    assert dev.state == P.DEV_ESTOP                    # the bridge latched the DAQ too
+    assert dev.state == daq                            # the bridge latched the DAQ too
+    assert core.snapshot()["counters"]["faults"] == 1
     assert core.enable()[0]                            # the cause is gone: enable recovers
     step(2)
     assert core.state_name == "enabled" and dev.state == P.DEV_ENABLED
