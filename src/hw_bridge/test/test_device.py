@@ -385,3 +385,64 @@ def test_holding_brake_keeps_a_robot_under_gravity_at_rest_until_the_first_comma
         assert np.abs(dev.q - q1).max() > 1e-3         # zero effort: gravity pulls it down
     finally:
         dev.stop()
+
+
+def settled(bus, quiet=0.3):
+    """Every frame until the bus has been quiet for ``quiet`` s (the DAQ answers from its thread)."""
+    out = []
+    while (m := bus.recv(quiet)) is not None:
+        out.append(m)
+    return out
+
+
+def test_own_echoes_are_dropped_and_a_second_daq_faults_once_naming_it(channel, caplog):
+    """On an echoing bus the DAQ's own feedback and status come back: dropped, counted,
+    nothing else.  A DAQ-side frame it did not send is a second DAQ: 0 V, state fault,
+    one DEVICE_ERROR(second_daq) and one log line naming the frame, however many follow;
+    CONTROL(enable=1) clears it (and the next such frame faults it again, once)."""
+    dev, chain, home = six_axis_device(open_bus("virtual", channel, options={"receive_own_messages": True}),
+                                       peak_time=0.0, watchdog_timeout=30.0, status_period=30.0)
+    bridge = open_bus("virtual", channel)
+    other_daq = open_bus("virtual", channel)
+    dev.start()
+    try:
+        bridge.send(control(6))
+        for k in range(20):
+            for m in commands(6, [500] * 6, k):
+                bridge.send(m)
+            bridge.send(sync(k))
+        frames = settled(bridge)
+        assert len(feedback(frames, 6)) == 20 and dev.state == P.DEV_ENABLED and dev.effort.any()
+        c = dev.counters()
+        assert c["own_echoes"] == len(frames) and c["unknown_frames"] == 0 and c["foreign_daq_frames"] == 0
+        # a second DAQ answers the same SYNC
+        for k in range(50):
+            other_daq.send(P.AxisLayout(6, False).feedback_frames([0] * 6, P.DEV_ENABLED, [False] * 6, 0, k)[0])
+        bridge.send(sync(20))
+        frames = settled(bridge)
+        assert dev.state == P.DEV_FAULT and not dev.effort.any()
+        errors = of_type(frames, P.DEVICE_ERROR)
+        assert errors == [{"code": P.ERROR_CODES["second_daq"], "detail": 0, "frame_id": 0x180}]
+        assert dev.counters()["foreign_daq_frames"] == 50
+        assert dev.last_error == "second DAQ on the bus: FB_A frame 0x180 not sent by this DAQ"
+        said = [r.getMessage() for r in caplog.records if "second DAQ" in r.getMessage()]
+        assert len(said) == 1 and "FB_A frame 0x180" in said[0]
+        bridge.send(control(6))                          # enable clears it
+        settled(bridge)
+        assert dev.state == P.DEV_ENABLED
+        other_daq.send(P.DEVICE_STATUS.frame([0, 1, 0, 0, 6, 0, 0, 0]))
+        other_daq.send(P.DEVICE_STATUS.frame([0, 1, 0, 0, 6, 0, 0, 0]))
+        frames = settled(bridge)
+        assert dev.state == P.DEV_FAULT and len(of_type(frames, P.DEVICE_ERROR)) == 1
+    finally:
+        dev.stop()
+        bridge.shutdown()
+        other_daq.shutdown()
+
+
+def test_a_command_frame_for_axes_the_daq_lacks_is_ignored(five):
+    dev, sniffer = five
+    dev.handle(control(2), now=0.0)
+    dev.handle(P.make_message(P.CODECS["CMD_B"], bytes(7)), now=0.001)
+    assert dev.state == P.DEV_ENABLED and dev.counters()["internal_errors"] == 0
+    assert dev.counters()["unknown_frames"] == 1
