@@ -16,6 +16,7 @@ CASES = {
     "bridge": (["bench_bridge.py", "--only", "codecs,work,lockstep,bus_load", "--cycles", "100"], None),
     "stack": (["bench_stack.py", "--realtime", "0", "--lockstep", "0.3", "--floor", "0.2"], "fivebar"),
     "serial2r_grasp": (["serial2r_grasp.py", "--out", "grasp", "--forces", "0"], None),
+    "bus_sharing": (["bench_bus_sharing.py", "--seconds", "0.5"], None),
 }
 
 

@@ -470,7 +470,8 @@ class BridgeCore:
         """Leave disabled/timeout/estop/fault; commands stamped before this call are ignored."""
         with self._lock:
             if not self._running:
-                return False, "bridge not running"
+                return False, ("bridge starting: waiting for the DAQ's DEVICE_STATUS"
+                               if self._started and not self._shut else "bridge not running")
             if self.state == ENABLED:
                 return True, "already enabled"
             was = STATE_NAMES[self.state]

@@ -498,7 +498,7 @@ def diagnostic_values(snap: dict) -> list[tuple[str, str]]:
     for k, v in snap["rejected"].items():
         out.append((f"rejected_{k}", str(v)))
     can = snap["can"]
-    for k in ("frames_sent", "frames_received", "send_errors", "recv_errors", "error_frames", "own_echoes",
+    for k in ("frames_sent", "frames_received", "send_errors", "recv_errors", "error_frames", "own_echoes", "echo",
               "foreign_commander", "foreign_last"):
         out.append((f"can_{k}", str(can[k])))
     out.append(("fault_causes", "; ".join(snap["fault_causes"])))

@@ -543,6 +543,9 @@ class EmulatedDevice:
             name_thread("sim_device")
         reduce_timer_slack()
         self.scheduling = set_realtime_priority(priority)
+        if self.scheduling.startswith("normal ("):
+            LOG.warning("%s: %s; serving with normal scheduling (expect late answers on a busy machine)",
+                        self.name, self.scheduling)
         while not stop.is_set():
             try:
                 msg = self.transport.recv(poll_interval)

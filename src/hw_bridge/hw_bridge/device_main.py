@@ -42,6 +42,10 @@ def build_parser(default_robot: str = "fivebar") -> argparse.ArgumentParser:
     p.add_argument("--initial-q", type=float, nargs="*", default=None, help="initial joint position")
     p.add_argument("--no-holding-brake", action="store_true",
                    help="do not hold the robot at rest until the first command after enable")
+    p.add_argument("--realtime-priority", type=int, default=50,
+                   help="SCHED_FIFO priority of the serving thread, as the bridge's loop (0: normal scheduling); "
+                        "the DAQ must answer each SYNC within the period, which a normal process on a busy PC "
+                        "does not; needs root or CAP_SYS_NICE, else a warning and normal scheduling")
     p.add_argument("--duration", type=float, default=0.0, help="stop after this many seconds (0: run until signalled)")
     p.add_argument("--log-level", default="INFO")
     return p
@@ -54,6 +58,9 @@ def main(argv=None, default_robot: str = "fivebar") -> int:
     log = logging.getLogger("sim_device")
     if not (args.watchdog > 0):
         print("sim_device: --watchdog must be > 0", file=sys.stderr)
+        return 2
+    if not 0 <= args.realtime_priority <= 99:
+        print("sim_device: --realtime-priority must be in [0, 99]", file=sys.stderr)
         return 2
     try:
         desc = load_description(args.robot)
@@ -92,7 +99,8 @@ def main(argv=None, default_robot: str = "fivebar") -> int:
     log.info("serving %s (%d axes) on %s:%s, %s", desc.name, desc.model.n, args.interface, args.channel,
              "CAN FD" if args.fd else "classic CAN")
     try:
-        device.run(stop)            # in the main thread: signal handlers run between frames
+        # in the main thread: signal handlers run between frames
+        device.run(stop, priority=args.realtime_priority)
     finally:
         if timer is not None:
             timer.cancel()

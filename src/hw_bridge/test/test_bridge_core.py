@@ -294,7 +294,9 @@ def test_calibration_offset_shifts_the_position(make_pair):
 
 def test_late_feedback_is_published_late_with_its_own_stamp(make_pair):
     """Feedback of sample k completing during cycle k+1 is published then (stamp t_k).
-    Real clock here: a 1 ms window really is 1 ms, and this DAQ answers after 3 ms."""
+    Real clock here: a 1 ms window really is 1 ms, and this DAQ answers after 10 ms (3 ms
+    was too close: on a loaded machine a thread descheduled for 2 ms saw the answer
+    inside its window)."""
     import time
     published = []
     core, dev, sniffer = make_pair(robot=6, run_loop=False, device_kw=SLOW_DAQ, auto_enable=True,
@@ -302,13 +304,13 @@ def test_late_feedback_is_published_late_with_its_own_stamp(make_pair):
     answer = dev._handlers[P.SYNC.frame_id]
 
     def slow_sync(codec, data, now):
-        time.sleep(0.003)
+        time.sleep(0.010)
         answer(codec, data, now)
 
     dev._handlers[P.SYNC.frame_id] = slow_sync
     for k in range(5):
         core.cycle(k, time.monotonic_ns())
-        time.sleep(0.03)                   # by the next cycle the answer is there
+        time.sleep(0.06)                   # by the next cycle the answer is there
     assert [s.k for s in published] == [0, 1, 2, 3]
     assert [s.stamp_ns for s in published] == [core.stamp_of(k) for k in range(4)]
     snap = core.snapshot()["counters"]

@@ -105,7 +105,7 @@ def test_start_returns_at_once_and_stops_during_the_handshake(channel):
     core = BridgeCore(cfg, open_bus("virtual", channel))
     core.start()
     assert core.state_name == "disabled" and core.reason == "starting"
-    assert core.enable() == (False, "bridge not running")
+    assert core.enable() == (False, "bridge starting: waiting for the DAQ's DEVICE_STATUS")
     assert core.submit(0, np.zeros(6)).startswith("rejected (not_running)")
     thread = core._thread
     core.shutdown()

@@ -1,0 +1,416 @@
+"""The hardware backend across processes, inside a network namespace of its own.
+
+Run by test/test_hardware_netns.py as
+
+    unshare --net --pid --mount --fork --kill-child --mount-proc python test/netns_hardware_run.py
+
+so that this script is the first process of new network, PID and mount namespaces:
+the multicast CAN bus (python-can's ``udp_multicast``) and DDS stay on the namespace's
+loopback, FastDDS's shared memory on a private /dev/shm, and every process started
+here ends with this one (the kernel kills a PID namespace's processes when its first
+process exits).  It starts ``hw_bridge.device_main`` and ``hw_bridge.bridge_node`` as
+a user would, closes the loop with a small joint-space PD controller of its own, puts
+a sniffer and a flood on the bus, and prints what it saw as one JSON line
+(``RESULT {...}``); the test judges.  Log lines go to stderr.
+
+Scenarios, in order (each on its own multicast group):
+
+* ``alone``: the bridge with nobody else on the bus;
+* ``loop``: the emulated DAQ and the bridge, ``enable``, the PD loop; a flood of
+  100 000 frames; ``enable`` again; the DAQ killed, restarted, ``enable`` again;
+  SIGINT to both.
+
+``python test/netns_hardware_run.py flood GROUP COUNT`` is the flood's own process.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+GROUP_ALONE = "239.74.163.3"
+GROUP_LOOP = "239.74.163.2"
+NS = "/fivebar"
+FLOOD = 100_000
+KP, KD, AMPLITUDE, FREQ = 5.0, 0.3, 0.05, 0.5      # the PD: N*m/rad, N*m*s/rad, rad, Hz
+
+
+def log(*args):
+    print(f"[netns {time.monotonic():.3f}]", *args, file=sys.stderr, flush=True)
+
+
+def setup_namespace():
+    for cmd in (["ip", "link", "set", "lo", "up"], ["ip", "route", "add", "224.0.0.0/4", "dev", "lo"],
+                ["mount", "-t", "tmpfs", "tmpfs", "/dev/shm"]):
+        subprocess.run(cmd, check=True)
+
+
+class Child:
+    """A process of this run, its output collected (with arrival times) by a thread."""
+
+    def __init__(self, name, argv):
+        self.name = name
+        self.lines: list[tuple[float, str]] = []
+        self.proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                                     env=dict(os.environ, PYTHONUNBUFFERED="1"))
+        self.reader = threading.Thread(target=self._read, daemon=True)
+        self.reader.start()
+
+    def _read(self):
+        for line in self.proc.stdout:
+            self.lines.append((time.monotonic(), line.rstrip()))
+            log(f"{self.name}:", line.rstrip())
+
+    def wait_line(self, text, timeout):
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < timeout:
+            if any(text in line for _, line in self.lines):
+                return True
+            if self.proc.poll() is not None:
+                time.sleep(0.2)
+                return any(text in line for _, line in self.lines)
+            time.sleep(0.02)
+        return False
+
+    def cpu_seconds(self):
+        """User + system CPU time of the process so far."""
+        try:
+            with open(f"/proc/{self.proc.pid}/stat") as fh:
+                fields = fh.read().rsplit(")", 1)[1].split()
+        except OSError:
+            return math.nan
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+    def count(self, text):
+        return sum(text in line for _, line in self.lines)
+
+    def stop(self, sig=signal.SIGINT, timeout=10.0):
+        """(exit code, seconds from the signal to the exit); None if it had to be killed."""
+        if self.proc.poll() is not None:
+            return self.proc.returncode, 0.0
+        t0 = time.monotonic()
+        self.proc.send_signal(sig)
+        try:
+            rc = self.proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait(5)
+            return None, time.monotonic() - t0
+        return rc, time.monotonic() - t0
+
+
+def device(group):
+    return Child("sim_device", [sys.executable, "-m", "hw_bridge.device_main", "--robot", "fivebar",
+                                "--interface", "udp_multicast", "--channel", group])
+
+
+def bridge(group, *params, ns=NS):
+    argv = [sys.executable, "-m", "hw_bridge.bridge_node", "--ros-args", "-r", f"__ns:={ns}",
+            "-p", "backend:=hardware", "-p", "can.interface:=udp_multicast", "-p", f"can.channel:={group}"]
+    for p in params:
+        argv += ["-p", p]
+    return Child("bridge", argv)
+
+
+class Sniffer:
+    """Counts, on the bus, the frames the bridge could have sent (hw_bridge.testing)."""
+
+    def __init__(self, group):
+        from hw_bridge.testing import bridge_could_send
+        from hw_bridge.transport import open_bus
+        from hw_bridge import protocol as P
+
+        self.P, self.could = P, bridge_could_send
+        self.bus = open_bus("udp_multicast", group)
+        self.frames: list[tuple[float, int, bytes]] = []     # (time, id, data) of the bridge's frames
+        self.received = 0
+        self.stop_flag = threading.Event()
+        self.thread = threading.Thread(target=self._run, daemon=True)
+        self.thread.start()
+
+    def _run(self):
+        while not self.stop_flag.is_set():
+            try:
+                m = self.bus.recv(0.05)
+            except Exception:  # noqa: BLE001 - an undecodable datagram: not the bridge's
+                continue
+            if m is None:
+                continue
+            self.received += 1
+            if self.could(m, 2):
+                self.frames.append((time.monotonic(), m.arbitration_id, bytes(m.data)))
+
+    def between(self, t0, t1):
+        return [f for f in self.frames if t0 <= f[0] <= t1]
+
+    def estops(self, t0=-math.inf, t1=math.inf):
+        return [f for f in self.between(t0, t1) if f[1] == self.P.ESTOP.frame_id]
+
+    def close(self):
+        self.stop_flag.set()
+        self.thread.join(2)
+        self.bus.shutdown()
+
+
+class Probe:
+    """The ROS side: diagnostics, bridge_state, joint_states, a PD controller, services."""
+
+    def __init__(self):
+        import rclpy
+        from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+        from rclpy.experimental import EventsExecutor
+        from sensor_msgs.msg import JointState
+        from std_msgs.msg import Float64MultiArray
+
+        from ros_plumbing import bridge_state
+        from ros_plumbing.messages import effort_codec, stamp_to_ns
+        from ros_plumbing.node_main import stream_qos
+
+        self.rclpy = rclpy
+        self.stamp_to_ns = stamp_to_ns
+        rclpy.init()
+        self.node = rclpy.create_node("netns_probe", namespace=NS)
+        self.codec = effort_codec(["q1", "q2"], ["N*m", "N*m"])
+        self.diag: list[tuple[float, int, str, dict]] = []   # (arrival, header stamp ns, message, values)
+        self.others: list[tuple[float, int, str, dict]] = []  # the same, of bridges in other namespaces
+        self.states: list[tuple[float, object]] = []         # (arrival, BridgeState)
+        self.samples: list[tuple[float, int, list, list]] = []  # (arrival, stamp ns, position, effort)
+        self.errors: list[float] = []                         # PD: reference - position, per joint and sample
+        self.q0 = None
+        self.control = False
+        self.pub = self.node.create_publisher(Float64MultiArray, "effort_command", stream_qos(False))
+        self.node.create_subscription(JointState, "joint_states", self._on_js, stream_qos(False))
+        self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, 50)
+        self.node.create_subscription(DiagnosticStatus, bridge_state.TOPIC,
+                                      lambda m: self.states.append((time.monotonic(), bridge_state.decode(m)[0])),
+                                      bridge_state.qos())
+        from std_srvs.srv import Trigger
+        self.Trigger = Trigger
+        self.enable_cli = self.node.create_client(Trigger, "enable")
+        self.ex = EventsExecutor()
+        self.ex.add_node(self.node)
+        self.done = rclpy.task.Future()
+        self.thread = threading.Thread(target=self._spin, daemon=True)
+        self.thread.start()
+
+    def _spin(self):
+        while not self.done.done():
+            self.ex.spin_until_future_complete(self.done, timeout_sec=0.05)
+
+    def _on_diag(self, msg):
+        for st in msg.status:
+            if "CAN bridge" in st.name:
+                stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+                (self.diag if st.name.startswith(f"{NS}/") else self.others).append(
+                    (time.monotonic(), stamp, st.message, {kv.key: kv.value for kv in st.values}))
+
+    def _on_js(self, msg):
+        stamp = self.stamp_to_ns(msg.header.stamp)
+        q, qd = list(msg.position), list(msg.velocity)
+        self.samples.append((time.monotonic(), stamp, q, list(msg.effort)))
+        if self.q0 is None:
+            self.q0 = q
+        if not self.control:
+            return
+        t = stamp * 1e-9
+        ref = [a + AMPLITUDE * math.sin(2 * math.pi * FREQ * t) for a in self.q0]
+        self.errors.extend(r - x for r, x in zip(ref, q))
+        effort = [KP * (r - x) - KD * v for r, x, v in zip(ref, q, qd)]
+        self.pub.publish(self.codec.encode(stamp, effort))
+
+    def last_diag(self):
+        return self.diag[-1] if self.diag else (0.0, 0, "", {})
+
+    def wait(self, cond, timeout):
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < timeout:
+            if cond():
+                return True
+            time.sleep(0.02)
+        return False
+
+    def enable(self, timeout=10.0):
+        if not self.enable_cli.wait_for_service(timeout_sec=timeout):
+            return False, "no enable service"
+        fut = self.enable_cli.call_async(self.Trigger.Request())
+        if not self.wait(fut.done, timeout):
+            return False, "no answer"
+        r = fut.result()
+        return bool(r.success), r.message
+
+    def close(self):
+        self.done.set_result(True)
+        self.thread.join(5)
+        self.node.destroy_node()
+        self.rclpy.try_shutdown()
+
+
+def counters(values, *keys):
+    return {k: values.get(k) for k in keys}
+
+
+def scenario_alone(probe):
+    """The bridge with nobody else on its bus."""
+    sniffer = Sniffer(GROUP_ALONE)
+    br = bridge(GROUP_ALONE, ns="/alone")
+    out = {}
+    try:
+        out["fault_said"] = br.wait_line("no DEVICE_STATUS", 120)
+        t_fault, cpu0 = time.monotonic(), br.cpu_seconds()
+        time.sleep(3.0)
+        out["cpu_percent"] = 100 * (br.cpu_seconds() - cpu0) / (time.monotonic() - t_fault)
+        diag = [d for d in probe.others if d[0] > t_fault]
+        out["diag_after_fault"] = len(diag)
+        out["diag_message"] = diag[-1][2] if diag else ""
+        out["diag"] = counters(diag[-1][3], "state", "faults", "fault_causes", "can_frames_sent",
+                               "can_own_echoes", "can_foreign_commander", "unknown_frames") if diag else {}
+    finally:
+        out["sigint"] = br.stop()
+        sniffer.close()
+    frames = sniffer.frames
+    out["fault_lines"] = br.count("state fault")
+    out["sniffed"] = len(frames)
+    out["sniffed_estops"] = len(sniffer.estops())
+    out["sniffed_span_s"] = frames[-1][0] - frames[0][0] if frames else 0.0
+    out["output_tail"] = [line for _, line in br.lines[-8:]]
+    return out
+
+
+def flood_process(group, count):
+    """The flood's own process: ``count`` flood frames as fast as they can be sent."""
+    from hw_bridge.testing import flood_frames
+    from hw_bridge.transport import open_bus
+
+    from ros_plumbing.rt import set_realtime_priority
+
+    frames = flood_frames(count, seed=7)
+    # above normal processes (this machine is shared) and below the bridge's threads: as fast
+    # as a sender can be, short of starving the bridge by fiat
+    print(set_realtime_priority(40), file=sys.stderr)
+    with open_bus("udp_multicast", group) as bus:
+        t0 = time.monotonic()
+        for m in frames:
+            bus.send(m)
+        t1 = time.monotonic()
+        print(json.dumps({"sent": count, "seconds": t1 - t0, "t0": t0, "t1": t1}), flush=True)
+
+
+def scenario_loop(probe, dev):
+    out = {}
+    sniffer = Sniffer(GROUP_LOOP)
+    br = None
+    try:
+        out["device_serving"] = dev.wait_line("serving fivebar", 120)
+        br = bridge(GROUP_LOOP)
+        out["bridge_up"] = probe.wait(lambda: probe.diag and probe.samples, 120)
+        time.sleep(0.5)
+        d = probe.last_diag()
+        out["before_enable"] = {"message": d[2], **counters(d[3], "state", "commands_applied", "faults")}
+        # ---- enable, the PD loop
+        probe.control = True
+        out["enable_1"] = probe.enable()
+        cpu0, c0 = br.cpu_seconds(), time.monotonic()
+        time.sleep(3.0)
+        cpu = 100 * (br.cpu_seconds() - cpu0) / (time.monotonic() - c0)
+        d = probe.last_diag()
+        out["loop"] = {"bridge_cpu_percent": cpu, "message": d[2], **counters(
+            d[3], "state", "commands_applied", "commands_received", "faults", "unknown_frames", "malformed_frames",
+            "can_frames_sent", "can_frames_received", "can_own_echoes", "can_foreign_commander", "can_bus_load_percent",
+            "can_bus_state", "feedback_missing", "samples", "scheduling", "device_state")}
+        n = len(probe.errors)
+        tail = probe.errors[n // 2:]                   # the second half: after the start transient
+        out["loop"]["tracking_rms_rad"] = math.sqrt(sum(e * e for e in tail) / max(len(tail), 1))
+        out["loop"]["applied_effort_max"] = max((max(abs(x) for x in s[3]) for s in probe.samples[-1000:]), default=0)
+        out["loop"]["samples_received"] = len(probe.samples)
+        # ---- the flood
+        time.sleep(0.3)
+        d0 = probe.last_diag()
+        cpu0, c0 = br.cpu_seconds(), time.monotonic()
+        flood = subprocess.run([sys.executable, __file__, "flood", GROUP_LOOP, str(FLOOD)], capture_output=True,
+                               text=True, timeout=300)
+        sent = json.loads(flood.stdout.strip().splitlines()[-1]) if flood.returncode == 0 else {}
+        time.sleep(1.0)                                # the bridge reads what is still queued
+        # the window: from the flood's first frame to 1 s after its last (one monotonic clock)
+        t0, t2 = sent.get("t0", math.nan), sent.get("t1", math.nan) + 1.0
+        d1 = probe.last_diag()
+        cpu = 100 * (br.cpu_seconds() - cpu0) / (time.monotonic() - c0)
+        stamps = [d[1] for d in probe.diag if t0 <= d[0] <= t2]
+        gaps = [(b - a) / 1e9 for a, b in zip(stamps, stamps[1:])]
+        out["flood"] = {
+            "process": sent or flood.stderr[-2000:],
+            "window_s": t2 - t0, "message": d1[2], "bridge_cpu_percent": cpu,
+            "diag_during": len(stamps), "diag_max_gap_s": max(gaps, default=None),
+            "sniffed_bridge_frames": len(sniffer.between(t0, t2)), "sniffed_estops": len(sniffer.estops(t0, t2)),
+            "sniffer_received": sniffer.received,
+            "frames_sent": int(d1[3]["can_frames_sent"]) - int(d0[3]["can_frames_sent"]),
+            "diag_window_s": (d1[1] - d0[1]) / 1e9,
+            "faults": int(d1[3]["faults"]) - int(d0[3]["faults"]),
+            **counters(d1[3], "state", "fault_causes", "can_foreign_commander", "can_foreign_last", "unknown_frames",
+                       "malformed_frames", "rx_budget_exhausted", "can_own_echoes", "can_recv_errors"),
+            "bridge_state_faults": [s.reason for t, s in probe.states if t0 <= t <= t2 and s and s.state == "fault"][:1],
+        }
+        out["flood"]["fault_lines"] = br.count("state fault")
+        # ---- enable again: the commander has gone
+        applied0 = int(probe.last_diag()[3]["commands_applied"])
+        out["enable_2"] = probe.enable()
+        time.sleep(1.5)
+        d = probe.last_diag()
+        out["after_flood"] = {"message": d[2], "applied": int(d[3]["commands_applied"]) - applied0,
+                              **counters(d[3], "state")}
+        # ---- the DAQ dies
+        missing0 = int(probe.last_diag()[3]["feedback_missing"])
+        t_kill = time.monotonic()
+        dev.proc.kill()
+        dev.proc.wait(5)
+        faulted = probe.wait(lambda: any(t > t_kill and s and s.state == "fault" for t, s in probe.states), 10)
+        t_fault, fault = next(((t, s) for t, s in probe.states if t > t_kill and s and s.state == "fault"),
+                              (math.nan, None))
+        out["kill"] = {"faulted": faulted, "reason": fault.reason if fault else "", "seconds": t_fault - t_kill,
+                       "feedback_missing_before": missing0}
+        # ---- the DAQ back: enable resumes
+        dev2 = device(GROUP_LOOP)
+        out["restart_serving"] = dev2.wait_line("serving fivebar", 120)
+        applied0 = int(probe.last_diag()[3]["commands_applied"])
+        out["enable_3"] = probe.enable()
+        time.sleep(2.0)
+        d = probe.last_diag()
+        out["after_restart"] = {"message": d[2], "applied": int(d[3]["commands_applied"]) - applied0,
+                                **counters(d[3], "state", "faults", "can_own_echoes", "can_frames_sent")}
+        probe.control = False
+        out["bridge_sigint"] = br.stop()
+        out["device_sigint"] = dev2.stop()
+        out["device_counters"] = [line for _, line in dev2.lines if "stopped:" in line][-1:]
+        out["first_device_counters"] = [line for _, line in dev.lines if "stopped:" in line][-1:]
+    finally:
+        if br is not None and br.proc.poll() is None:
+            br.proc.kill()
+        sniffer.close()
+    return out
+
+
+def main():
+    if len(sys.argv) > 1 and sys.argv[1] == "flood":
+        flood_process(sys.argv[2], int(sys.argv[3]))
+        return 0
+    setup_namespace()
+    result = {}
+    probe = Probe()
+    dev = device(GROUP_LOOP)          # it takes seconds to start: meanwhile the bridge alone
+    try:
+        result["alone"] = scenario_alone(probe)
+        result["loop"] = scenario_loop(probe, dev)
+    finally:
+        if dev.proc.poll() is None:
+            dev.proc.kill()
+        probe.close()
+    print("RESULT " + json.dumps(result), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,178 @@
+"""The hardware backend across processes: ``sim_device`` and the bridge node on
+python-can's ``udp_multicast`` bus, in a network namespace this test creates.
+
+``test/netns_hardware_run.py`` runs as the first process of new network, PID and
+mount namespaces (``unshare --net --pid --mount --fork --kill-child --mount-proc``):
+the CAN bus and DDS stay on the namespace's loopback, and every process it starts
+ends with it.  It reports what it saw as JSON; each test below judges one part:
+
+* the bridge alone on its bus: it faults "no DEVICE_STATUS" once, keeps publishing
+  diagnostics, sends only its schedule (SYNC and a zero set per sample, ESTOP and
+  HEARTBEAT at 10 Hz; counted on a sniffer), and exits 0 within 1 s of SIGINT;
+* the DAQ and the bridge: ``enable``, a PD loop closed through the bus; commands
+  applied, no fault, the bridge's own echoes (udp_multicast hands every frame back)
+  counted and dropped;
+* 100 000 flood frames (the bridge's identifiers with foreign content, unknown
+  identifiers, malformed frames) from another process, as fast as it can send: one
+  fault naming the second commander, diagnostics every 0.5 s throughout, what the
+  bridge sends stays on its schedule; ``enable`` afterwards closes the loop again;
+* the DAQ killed: the bridge faults after ``feedback_loss_limit`` (10) samples without
+  feedback, naming it; the DAQ restarted: ``enable`` succeeds and commands are applied;
+* SIGINT: exit code 0 within 1 s; no process of the run is left.
+
+Skipped, with the reason, where namespaces cannot be created or python-can's
+``udp_multicast`` lacks ``msgpack``.
+"""
+import importlib.util
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from ros_plumbing.rt import cpu_jiffies, steal_percent
+
+ROOT = Path(__file__).resolve().parents[1]
+RUN = ROOT / "test" / "netns_hardware_run.py"
+PACKAGES = ("robot_models", "ros_plumbing", "pose_control", "hw_bridge")
+UNSHARE = ["unshare", "--net", "--pid", "--mount", "--fork", "--kill-child", "--mount-proc"]
+STEAL_LIMIT_PERCENT = 3.0      # above it, timing says nothing about the software (as test_stack.py)
+PER_SAMPLE = 1 + 2             # the five-bar's frames per sample: SYNC, and a command set from the loop
+                               # or from the command callback (one frame each)
+PER_SECOND = 1000 * PER_SAMPLE + 2 * 10     # and HEARTBEAT and the ESTOP keep-alive at 10 Hz
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+
+def _why_not() -> str:
+    if os.geteuid() != 0:
+        return "network namespaces need root here"
+    for tool in ("unshare", "ip", "mount"):
+        if shutil.which(tool) is None:
+            return f"{tool} not found"
+    r = subprocess.run(UNSHARE + ["sh", "-c", "ip link set lo up && ip route add 224.0.0.0/4 dev lo"],
+                       capture_output=True, text=True, timeout=30)
+    if r.returncode != 0:
+        return f"cannot create a network namespace: {r.stderr.strip() or r.returncode}"
+    if importlib.util.find_spec("msgpack") is None:
+        return "python-can's udp_multicast interface needs msgpack, which is not installed (requirements.txt)"
+    return ""
+
+
+def _leftovers() -> list[str]:
+    out = []
+    for pid in os.listdir("/proc"):
+        if not pid.isdigit():
+            continue
+        try:
+            with open(f"/proc/{pid}/cmdline", "rb") as fh:
+                cmd = fh.read().replace(b"\0", b" ").decode(errors="replace")
+        except OSError:
+            continue
+        if str(RUN) in cmd or "239.74.163." in cmd:
+            out.append(f"{pid}: {cmd}")
+    return out
+
+
+@pytest.fixture(scope="module")
+def run():
+    why = _why_not()
+    if why:
+        pytest.skip(why)
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT / "src" / p) for p in PACKAGES]
+                                        + ([env["PYTHONPATH"]] if env.get("PYTHONPATH") else []))
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    j0 = cpu_jiffies()
+    r = subprocess.run(UNSHARE + [sys.executable, str(RUN)], env=env, capture_output=True, text=True, timeout=400)
+    steal = steal_percent(j0, cpu_jiffies())
+    lines = [x for x in r.stdout.splitlines() if x.startswith("RESULT ")]
+    assert r.returncode == 0 and lines, f"exit {r.returncode}; stderr:\n{r.stderr[-6000:]}"
+    result = json.loads(lines[-1][len("RESULT "):])
+    result["steal"] = steal
+    result["leftovers"] = _leftovers()
+    print(f"\nhypervisor steal during the run: {steal} %")
+    return result
+
+
+def _quick(stop, what, steal):
+    """(exit code, seconds): exit 0, within 1 s (3 s while the hypervisor takes the CPU)."""
+    rc, seconds = stop
+    assert rc == 0, f"{what}: exit code {rc}"
+    assert seconds < (1.0 if steal < STEAL_LIMIT_PERCENT else 3.0), f"{what}: {seconds:.2f} s after SIGINT"
+
+
+def test_the_bridge_alone_faults_once_sends_its_schedule_and_exits_0(run):
+    a = run["alone"]
+    print(json.dumps(a, indent=1))
+    assert a["fault_said"] and a["fault_lines"] == 1, a["output_tail"]
+    assert a["diag_message"].startswith("fault: no DEVICE_STATUS from the DAQ within 1.0 s")
+    assert a["diag"]["faults"] == "1" and a["diag"]["can_foreign_commander"] == "0"
+    assert a["diag_after_fault"] >= 4                      # 2 Hz diagnostics over the 3 s
+    assert int(a["diag"]["can_own_echoes"]) > 0            # udp_multicast: its own frames came back
+    assert 0 < a["sniffed"] <= a["sniffed_span_s"] * PER_SECOND + 50
+    assert 1 <= a["sniffed_estops"] <= 1 + 10 * a["sniffed_span_s"] + 3
+    _quick(a["sigint"], "bridge alone", run["steal"])
+
+
+def test_the_hardware_backend_closes_the_loop_across_processes(run):
+    lp = run["loop"]
+    print(json.dumps({k: lp[k] for k in ("before_enable", "enable_1", "loop")}, indent=1))
+    assert lp["device_serving"] and lp["bridge_up"]
+    assert lp["before_enable"]["state"] == "disabled"      # hardware: enable is the operator's
+    assert lp["enable_1"][0], lp["enable_1"]
+    s = lp["loop"]
+    assert s["state"] == "enabled" and s["faults"] == "0", s["message"]
+    assert s["unknown_frames"] == "0" and s["malformed_frames"] == "0" and s["can_foreign_commander"] == "0"
+    assert int(s["commands_applied"]) > 500 and s["applied_effort_max"] > 0
+    assert s["tracking_rms_rad"] < 0.025                   # the PD follows its 0.05 rad reference
+    # every frame the bridge sent came back once and was dropped
+    assert int(s["can_frames_sent"]) - 20 <= int(s["can_own_echoes"]) <= int(s["can_frames_sent"])
+    assert int(s["can_frames_received"]) > int(s["can_own_echoes"])        # and the DAQ's frames came
+    assert float(s["can_bus_load_percent"]) > 0 and s["can_bus_state"] == "active"
+
+
+def test_a_flood_of_100k_frames_from_another_process_stays_bounded(run):
+    f = run["loop"]["flood"]
+    print(json.dumps(f, indent=1))
+    assert f["process"]["sent"] == 100_000, f["process"]
+    window = f["window_s"]
+    # one fault, naming the second commander (the first flood frame the bridge read with one of its ids)
+    assert f["faults"] == 1 and f["fault_lines"] == 1
+    assert f["message"].startswith("fault: second commander on the bus: ")
+    assert f["message"].endswith(" not sent by this bridge")
+    assert f["bridge_state_faults"] == [f["message"][len("fault: "):]]
+    assert int(f["can_foreign_commander"]) > 0 and int(f["unknown_frames"]) > 0 and int(f["malformed_frames"]) > 0
+    # diagnostics throughout (stamped by the bridge: 2 Hz)
+    assert f["diag_during"] >= 2 * window - 2
+    if run["steal"] < STEAL_LIMIT_PERCENT:
+        assert f["diag_max_gap_s"] < 1.5, f["diag_max_gap_s"]
+    # what the bridge sent: its schedule, counted by itself and on a sniffer (which may lose frames)
+    assert f["frames_sent"] <= f["diag_window_s"] * PER_SECOND + 50
+    assert 0 < f["sniffed_bridge_frames"] <= window * PER_SECOND + 50
+    assert 1 <= f["sniffed_estops"] <= 1 + 10 * window + 3
+    # the commander gone, enable closes the loop again
+    assert run["loop"]["enable_2"][0], run["loop"]["enable_2"]
+    after = run["loop"]["after_flood"]
+    assert after["state"] == "enabled" and after["applied"] > 100, after
+
+
+def test_the_daq_killed_faults_the_bridge_and_enable_resumes_after_a_restart(run):
+    lp = run["loop"]
+    print(json.dumps({k: lp[k] for k in ("kill", "restart_serving", "enable_3", "after_restart")}, indent=1))
+    k = lp["kill"]
+    assert k["faulted"] and k["reason"] == "no feedback from the DAQ for 10 samples", k
+    assert lp["restart_serving"]
+    assert lp["enable_3"][0], lp["enable_3"]
+    r = lp["after_restart"]
+    assert r["state"] == "enabled" and r["applied"] > 100, r
+
+
+def test_sigint_ends_everything_with_exit_code_0_and_leaves_nothing(run):
+    lp = run["loop"]
+    _quick(lp["bridge_sigint"], "bridge", run["steal"])
+    assert lp["device_sigint"][0] == 0
+    assert run["leftovers"] == []
