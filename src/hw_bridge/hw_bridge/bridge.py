@@ -901,9 +901,10 @@ class BridgeCore:
             self._last_hb = t
             self._hb_counter = (self._hb_counter + 1) & 0xFF
             self._send(P.HEARTBEAT.frame([self.state, self._hb_counter]))
-            if self.state in (FAULT, ESTOP):
+            if self.state in (FAULT, ESTOP) and self._brake is None:
                 # the ESTOP keep-alive: a DAQ that missed the ESTOP, or was restarted, is
-                # latched again within one heartbeat period
+                # latched again within one heartbeat period (not while the protection
+                # brakes or holds the mechanism: that drives the amplifiers until it ends)
                 self._send(P.ESTOP.frame([P.ESTOP_SOURCES["bridge_fault" if self.state == FAULT else "operator"]]),
                            fault_on_error=False)
             if self.transport.state == "error":
@@ -1101,8 +1102,13 @@ class BridgeCore:
     def _end_brake(self, outcome: str) -> None:
         """Zero output and the DAQ's e-stop latched: the trip's fault, with how the brake ended."""
         b, self._brake = self._brake, None
-        self._fault(f"protection: {b['why']}; {outcome}, zero output")
-        self.c["faults"] -= 1                   # the trip's fault, counted at the trip
+        reason = f"protection: {b['why']}; {outcome}, zero output"
+        # still the trip's fault (counted at the trip): one ESTOP and one zero set, as on
+        # entering a fault, and the reason says how the brake ended
+        self._set_state(FAULT, reason, level=logging.ERROR)
+        self._event(logging.ERROR, f"state fault: {reason}")
+        self._send(P.ESTOP.frame([P.ESTOP_SOURCES["bridge_fault"]]), fault_on_error=False)
+        self._zero_output()
 
     def _publish(self, sample: Sample) -> None:
         self._published_mono = self._clock()
