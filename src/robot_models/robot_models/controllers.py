@@ -131,6 +131,10 @@ class PoseController(ABC):
     required_gains: tuple[str, ...] = ()
     optional_gains: tuple[str, ...] = ()
     p = 0                    # number of adapted parameters
+    #: False freezes the internal state: the law still computes its effort from the
+    #: integral / estimate as they are, but :meth:`compute` leaves them unchanged (the
+    #: nodes clear it while the bridge does not apply their commands, so nothing winds up)
+    adapt = True
 
     def __init__(self, model: RobotModel, gains: dict | None = None, effort_limit=None):
         self.model = model
@@ -193,7 +197,8 @@ class PoseController(ABC):
         return ""
 
     def compute(self, state: PoseState, ref: Reference, dt: float) -> ControlOutput:
-        """One control step at sample period ``dt`` (s), which integrators use."""
+        """One control step at sample period ``dt`` (s), which integrators use; the
+        integral / estimate advance unless :attr:`adapt` is False."""
         n = self.n
         off = self.model.layout
         if not state.ok:
@@ -219,8 +224,9 @@ class PoseController(ABC):
             Y = self.model.regressor_kernel(state.buf, off, self._rm[:n], self._rm[n:2 * n],
                                             self.model._aux, self.coulomb_smoothing)
         out = np.empty(3 * n)
+        z, theta = (self.z, self.theta) if self.adapt else (self.z.copy(), self.theta.copy())
         code = laws.control_step(self.law_id, state.buf, off, n, dbuf, Y, ref.buf, err, self.K,
-                                 self.Gamma, self.z, self.zlim, self.theta, self.th_min, self.th_max,
+                                 self.Gamma, z, self.zlim, theta, self.th_min, self.th_max,
                                  self._rm, self._limit, self.margin_stop, float(dt), out)
         if code == laws.NEAR_SINGULAR:
             st = state.margins

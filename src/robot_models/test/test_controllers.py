@@ -205,3 +205,29 @@ def test_a_bad_sample_period_is_refused_naming_it(sample, dt):
     st, ref, _, _ = sample
     out = ctrl("pid").compute(st, ref, dt)
     assert not out.ok and np.all(out.tau == 0.0) and "sample period dt" in out.reason
+
+
+@pytest.mark.parametrize("name", CONTROLLER_ORDER)
+def test_adapt_false_freezes_the_internal_state_and_not_the_effort(sample, name):
+    """A frozen law gives the effort of its current integral / estimate and leaves them
+    as they are; unfrozen it goes on from there exactly as if the frozen steps had not
+    happened."""
+    st, ref, _, _ = sample
+    live, frozen = ctrl(name), ctrl(name)
+    for c in (live, frozen):
+        c.compute(st, ref, DT)                     # some internal state to freeze
+    before = {k: v.copy() for k, v in frozen.internal_state().items()}
+    frozen.adapt = False
+    for _ in range(5):
+        out = frozen.compute(st, ref, DT)
+        assert out.ok
+        for k, v in frozen.internal_state().items():
+            np.testing.assert_array_equal(v, before[k])
+    expected = live.compute(st, ref, DT)           # the same step from the same internal state
+    np.testing.assert_array_equal(out.tau, expected.tau)
+    frozen.adapt = True
+    frozen.compute(st, ref, DT)
+    for k, v in frozen.internal_state().items():
+        np.testing.assert_array_equal(v, live.internal_state()[k])
+    if name in ("pid", "adaptive"):
+        assert any(not np.array_equal(v, before[k]) for k, v in live.internal_state().items())
