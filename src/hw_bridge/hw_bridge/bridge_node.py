@@ -20,6 +20,10 @@ a message naming the parameter.
 """
 from __future__ import annotations
 
+if __name__ == "__main__":     # a process of its own: a stop signal from now on ends it cleanly
+    from ros_plumbing import stop_signals
+    stop_signals.install()
+
 import collections
 import dataclasses
 import itertools

@@ -14,6 +14,10 @@ clears the integral / adaptive estimate.
 """
 from __future__ import annotations
 
+if __name__ == "__main__":     # a process of its own: a stop signal from now on ends it cleanly
+    from ros_plumbing import stop_signals
+    stop_signals.install()
+
 import time
 
 import numpy as np

@@ -10,6 +10,10 @@ and to /diagnostics, with the singularity margins.
 """
 from __future__ import annotations
 
+if __name__ == "__main__":     # a process of its own: a stop signal from now on ends it cleanly
+    from ros_plumbing import stop_signals
+    stop_signals.install()
+
 import time
 
 import numpy as np

@@ -15,6 +15,10 @@ code 2, a message naming the problem) if it leaves them.
 """
 from __future__ import annotations
 
+if __name__ == "__main__":     # a process of its own: a stop signal from now on ends it cleanly
+    from ros_plumbing import stop_signals
+    stop_signals.install()
+
 import math
 
 import numpy as np

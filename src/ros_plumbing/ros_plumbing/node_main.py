@@ -4,18 +4,22 @@
 builds the node inside ``try`` (a configuration error ends the process with exit
 code 2 and a message naming the parameter), spins it with the EventsExecutor (the only
 executor that closes a 4-hop loop inside 1 ms here: docs/PERFORMANCE.md, "Executors") or a SingleThreadedExecutor where rclpy lacks
-it, and turns SIGINT/SIGTERM into a clean stop: the node's ``on_shutdown()`` runs
-(the bridge sends zero output there), the node is destroyed, rclpy shut down, and
-the process exits 0.
+it, and turns SIGINT/SIGTERM into a clean stop (``stop_signals``): the node's
+``on_shutdown()`` runs (the bridge sends zero output there), the node is destroyed,
+rclpy shut down, and the process exits 0.  A node module run as a process installs
+``stop_signals`` as its first statement, before its imports (which take seconds).
 """
 from __future__ import annotations
 
-import signal
 import sys
 
 import rclpy
+import rclpy.task
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+
+from . import stop_signals
 
 try:  # present in Jazzy's rclpy
     from rclpy.experimental import EventsExecutor
@@ -58,17 +62,27 @@ def make_executor():
 
 
 def run(node_factory, args=None) -> int:
-    """Build, spin and cleanly stop one node; returns the process exit code."""
-    rclpy.init(args=args)
-    node = None
-    stop = rclpy.task.Future()
-    exit_code = 0
+    """Build, spin and cleanly stop one node; returns the process exit code.
 
-    def _on_signal(signum, frame):
+    SIGINT/SIGTERM are taken over before rclpy is initialised (stop_signals: a request,
+    never a KeyboardInterrupt inside a C++ callback) and rclpy installs no handler of
+    its own; a signal received before or while the node is built ends the process with
+    exit code 0 once it is built (nothing is spun)."""
+    stop_signals.install()
+    stop = rclpy.task.Future()
+
+    def _on_signal(signum):
         if not stop.done():
             stop.set_result(signum)
 
-    previous = {s: signal.signal(s, _on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    stop_signals.on_stop(_on_signal)
+    if stop.done():                      # asked to stop during the imports
+        stop_signals.remove(_on_signal)
+        return 0
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    node = None
+    executor = None
+    exit_code = 0
     try:
         node = node_factory()
         _apply_realtime_priority(node)
@@ -78,25 +92,29 @@ def run(node_factory, args=None) -> int:
         node.stop_future = stop
         # Spin in slices: while the main thread is inside the C++ EventsExecutor, Python
         # signal handlers do not run (measured: SIGINT is never seen), so return to the
-        # interpreter every 0.1 s to let _on_signal complete the future.
+        # interpreter every 0.1 s to let the handler complete the future.
         while not stop.done():
             executor.spin_until_future_complete(stop, timeout_sec=0.1)
     except NodeConfigError as exc:
         print(f"[{getattr(node_factory, '__name__', 'node')}] configuration error: {exc}", file=sys.stderr)
         exit_code = 2
-    except (KeyboardInterrupt, ExternalShutdownException):
+    except ExternalShutdownException:
         pass
     finally:
-        if node is not None:
-            try:
-                on_shutdown = getattr(node, "on_shutdown", None)
-                if on_shutdown is not None:
-                    on_shutdown()
-            finally:
-                node.destroy_node()
-        for s, h in previous.items():
-            signal.signal(s, h)
-        rclpy.try_shutdown()
+        try:
+            if node is not None:
+                try:
+                    on_shutdown = getattr(node, "on_shutdown", None)
+                    if on_shutdown is not None:
+                        on_shutdown()
+                finally:
+                    if executor is not None:
+                        executor.shutdown(timeout_sec=1.0)
+                    node.destroy_node()
+        finally:
+            stop_signals.remove(_on_signal)
+            rclpy.try_shutdown()
+        # the handlers stay installed: a signal during the interpreter's exit raises nothing
     if exit_code == 0 and isinstance(stop.result() if stop.done() else None, str):
         # a node that completed the future with a message ended in error
         print(stop.result(), file=sys.stderr)

@@ -10,21 +10,29 @@ from __future__ import annotations
 
 import sys
 
+from ros_plumbing import stop_signals
+
 
 def for_robot(robot: str):
+    # each node's first act is to take over SIGINT/SIGTERM (ros_plumbing.stop_signals),
+    # before its imports: a Ctrl-C of the launch during them must end it cleanly too
     def trajectory():
+        stop_signals.install()
         from pose_control.trajectory_node import main
         return main(sys.argv, default_robot=robot)
 
     def forward_kinematics():
+        stop_signals.install()
         from pose_control.forward_kinematics_node import main
         return main(sys.argv, default_robot=robot)
 
     def controller():
+        stop_signals.install()
         from pose_control.controller_node import main
         return main(sys.argv, default_robot=robot)
 
     def bridge():
+        stop_signals.install()
         from hw_bridge.bridge_node import main
         return main(sys.argv, default_robot=robot)
 
