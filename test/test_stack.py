@@ -369,3 +369,237 @@ def test_out_of_workspace_trajectory_stops_the_node_and_no_command_is_sent(tmp_p
     assert len(w.efforts) > 1000                  # the bridge ran the whole time ...
     assert w.commands == []                       # ... and no command was ever sent
     assert all(np.all(e == 0) for _, e in w.efforts)
+
+
+# ------------------------------------------- the loop opens: start-up, pauses, signals
+class Probe:
+    """The test's own node in the stack's domain: records every sample of joint_states,
+    pose and controller_state it receives, the trajectory's and the bridge's states and
+    /diagnostics, and calls the bridge's services.  Its executor spins in the main thread
+    (:meth:`run`), the scenario in a worker thread."""
+
+    def __init__(self, domain, reliable, robot="fivebar"):
+        import rclpy
+        from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+        from rclpy.node import Node
+        from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+        from sensor_msgs.msg import JointState
+        from std_msgs.msg import Float64MultiArray
+        from std_srvs.srv import Trigger
+
+        from ros_plumbing import bridge_state, trajectory_state
+        from ros_plumbing.cdr import JointStateReader, parse_float64_multiarray
+        from ros_plumbing.node_main import make_executor
+
+        self.rclpy = rclpy
+        rclpy.init(domain_id=domain)
+        self.node = Node("probe", namespace=f"/{robot}")
+        self.model = load_description(robot).model
+        self.lock = threading.Lock()
+        self.js = []            # (stamp, q, effort, arrival: monotonic s)
+        self.cstate = {}        # stamp -> controller_state words after the stamp
+        self.pose = {}          # stamp -> pose payload
+        self.traj = []          # (monotonic s, TrajectoryState)
+        self.bridge = []        # (monotonic s, BridgeState)
+        self.diag = []          # (header stamp ns, status name, level, message)
+        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20000, reliability=ReliabilityPolicy.RELIABLE
+                         if reliable else ReliabilityPolicy.BEST_EFFORT)
+        reader = JointStateReader(self.model.joint_names)
+
+        def words(raw):
+            data = parse_float64_multiarray(raw)[1]
+            return int(data[0]) * 1_000_000_000 + int(data[1]), np.array(data[2:])
+
+        def on_js(raw):
+            stamp, q, _, effort = reader.read(raw)
+            self._add(self.js, (stamp, q.copy(), effort.copy(), time.monotonic()))
+
+        def on_cstate(raw):
+            stamp, d = words(raw)
+            with self.lock:
+                self.cstate[stamp] = d
+
+        def on_pose(raw):
+            stamp, d = words(raw)
+            with self.lock:
+                self.pose[stamp] = d
+
+        def on_diag(msg):
+            stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            for st in msg.status:
+                level = st.level[0] if isinstance(st.level, bytes) else int(st.level)
+                self._add(self.diag, (stamp, st.name, level, st.message))
+
+        self.node.create_subscription(JointState, "joint_states", on_js, qos, raw=True)
+        self.node.create_subscription(Float64MultiArray, "controller_state", on_cstate, qos, raw=True)
+        self.node.create_subscription(Float64MultiArray, "pose", on_pose, qos, raw=True)
+        self.node.create_subscription(DiagnosticStatus, trajectory_state.TOPIC, lambda m: self._add(
+            self.traj, (time.monotonic(), trajectory_state.decode(m)[0])), bridge_state.qos())
+        self.node.create_subscription(DiagnosticStatus, bridge_state.TOPIC, lambda m: self._add(
+            self.bridge, (time.monotonic(), bridge_state.decode(m)[0])), bridge_state.qos())
+        self.node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 100)
+        self.Trigger = Trigger
+        self.clients = {s: self.node.create_client(Trigger, s) for s in ("enable", "estop")}
+        self.executor = make_executor()
+        self.executor.add_node(self.node)
+
+    def _add(self, lst, item):
+        with self.lock:
+            lst.append(item)
+
+    def run(self, scenario, *args):
+        """scenario(*args) in a worker thread while this executor spins; re-raises its error."""
+        from rclpy.task import Future
+        done, result = Future(), {}
+
+        def worker():
+            try:
+                result["value"] = scenario(*args)
+            except BaseException as exc:      # reported in the main thread
+                result["error"] = exc
+            finally:
+                done.set_result(True)
+
+        threading.Thread(target=worker, daemon=True).start()
+        while not done.done():
+            self.executor.spin_until_future_complete(done, timeout_sec=0.1)
+        if "error" in result:
+            raise result["error"]
+        return result.get("value")
+
+    def close(self):
+        self.node.destroy_node()
+        self.rclpy.try_shutdown()
+
+    def call(self, service, timeout=10.0):
+        """A Trigger service of the bridge; its success flag (None: no answer)."""
+        return wait_for(self.clients[service].call_async(self.Trigger.Request()), timeout)
+
+    def wait(self, condition, timeout, what):
+        """Poll ``condition()`` (under the lock) until true; its value, or AssertionError."""
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < timeout:
+            with self.lock:
+                v = condition()
+            if v:
+                return v
+            time.sleep(0.02)
+        raise AssertionError(f"{what}: not within {timeout} s")
+
+    def trajectory(self):
+        return self.traj[-1][1] if self.traj else None
+
+    def stamps(self):
+        """Stamps of the controller_state samples received, in order."""
+        with self.lock:
+            return sorted(self.cstate)
+
+
+def start_stack(tmp_path, domain, mode, names, controller="computed_torque", duration=2.0, params=None):
+    """The nodes ``names`` as processes of a bringup Stack (``stack.start(name)`` adds one)."""
+    from stack_bringup.bringup import Stack
+
+    p = {"controller": [f"controller:={controller}"], "trajectory": [f"trajectory.duration:={duration}"]}
+    for k, v in (params or {}).items():
+        p.setdefault(k, []).extend(v)
+    stack = Stack("fivebar", mode, p, env(domain), str(tmp_path))
+    for name in names:
+        stack.start(name)
+    _STARTED.extend(stack.procs.values())
+    return stack
+
+
+def wait_until_up(probe, stack, names, timeout=120):
+    """Until each node in ``names`` is seen (its first message or diagnostics)."""
+    seen = {"bridge": lambda: probe.js, "trajectory": lambda: probe.traj,
+            "forward_kinematics": lambda: any(d[1] == "fivebar/forward_kinematics" for d in probe.diag),
+            "controller": lambda: any(d[1] == "fivebar/controller" for d in probe.diag)}
+    for name in names:
+        probe.wait(lambda: seen[name]() or stack.dead(), timeout, f"{name} up")
+        assert not stack.dead(), {n: stack.tail(n) for n in stack.dead()}
+
+
+def law_at(name, pose_payload, internal, ref_chi, ref_chi_dot):
+    """What the law gives at a measured state (FK's pose payload) for a reference, with
+    the given internal state (integral / estimate), as the controller node computes it."""
+    from robot_models.controllers import Reference, make_controller
+
+    desc = load_description("fivebar")
+    m = desc.model
+    n, mm = m.n, m.m
+    c = make_controller(name, m, desc.gains_for(name), desc.chain.effort_limit)
+    if name == "pid":
+        c.z[:] = internal
+    elif name == "adaptive":
+        c.theta[:] = internal
+    st = m.state_at(pose_payload[2 * n:2 * n + mm], pose_payload[2 * n + mm:2 * n + mm + n], chi=pose_payload[:n])
+    return c.compute(st, Reference(ref_chi, ref_chi_dot, np.zeros(n)), 1e-3).tau
+
+
+@pytest.mark.parametrize("mode, last", [("lockstep", "controller"), ("lockstep", "forward_kinematics"),
+                                        ("realtime", "controller")])
+def test_worst_start_order_holds_the_robot_until_the_loop_is_closed(tmp_path, mode, last):
+    """One node started 2 s after the three others are up (and then its own start-up:
+    imports, kernels; 5 s and more in all): nothing moves the robot until the bridge applies the controller's
+    commands, the path starts at a sample whose command is applied, and the run then
+    tracks normally - in lockstep exactly the in-process simulation."""
+    domain = 60 + ["controller", "forward_kinematics"].index(last) + (2 if mode == "realtime" else 0)
+    duration = 1.0
+    others = [n for n in ("bridge", "trajectory", "forward_kinematics", "controller") if n != last]
+    probe = Probe(domain, reliable=mode == "lockstep")
+    stack = start_stack(tmp_path, domain, mode, others, duration=duration)
+
+    def scenario():
+        wait_until_up(probe, stack, others)
+        time.sleep(2.0)                   # the others have waited, and wait on for its start-up
+        stack.start(last)
+        _STARTED.append(stack.procs[last])
+        st = probe.wait(lambda: probe.trajectory() if probe.trajectory() and probe.trajectory().started
+                        else None, 120, "the trajectory starting")
+        t0 = st.t0_ns
+        probe.wait(lambda: probe.cstate and max(probe.cstate) >= t0 + int(duration * 1e9), 120,
+                   "the run completing")
+        return t0
+
+    try:
+        t0 = probe.run(scenario)
+    finally:
+        probe.close()
+        codes = stack.stop()
+    logs = {n: stack.tail(n, 30) for n in stack.procs}
+    assert set(codes.values()) == {0}, (codes, logs)
+    first_cmd = min(probe.cstate)
+    # what the bridge published before the controller's first command (lockstep: sample 0,
+    # again and again: the bridge holds the plant there until its command came)
+    before = [(s, q, e) for s, q, e, _ in probe.js if (s == 0 if mode == "lockstep" else s < first_cmd)]
+    assert len(before) >= 2, "no joint_states seen before the first command"
+    q0 = before[0][1]
+    # nothing drives the robot before the controller's first command: zero effort, not a count moved
+    assert all(np.all(e == 0) for _, _, e in before)
+    assert max(float(np.abs(q - q0).max()) for _, q, _ in before) == 0.0
+    held = [q for s, q, _, _ in probe.js if s < t0]
+    drift = max(float(np.abs(q - q0).max()) for q in held) if held else 0.0
+    if mode == "lockstep":
+        # the lockstep bridge holds sample 0 until its command came: the path starts there
+        assert t0 == 0 and first_cmd == 0
+    else:
+        # realtime: the start pose is held (within a fraction of a millimetre) until the
+        # loop has been closed for start_samples samples
+        assert t0 > first_cmd and drift < 2e-3, (t0 - first_cmd, drift)
+    print(f"{mode}, {last} last: first command {first_cmd} ns, path start {t0} ns "
+          f"({(t0 - first_cmd) / 1e6:.1f} ms later), joint drift while holding {drift:.2e} rad")
+    n = probe.model.n
+    rows = [probe.cstate[s] for s in probe.stamps() if t0 <= s <= t0 + int(duration * 1e9)]
+    err_mm = 1e3 * np.array([np.linalg.norm(r[:n]) for r in rows])
+    rms = float(np.sqrt(np.mean(err_mm ** 2)))
+    ref = inprocess("fivebar", "computed_torque", duration, 0 if mode == "lockstep" else 1)
+    if mode == "lockstep":
+        assert len(rows) == int(duration * 1000) + 1
+        assert rms == pytest.approx(ref["rms_error_mm"], rel=1e-9)
+    else:
+        st = probe.trajectory()
+        # a loaded machine may open the loop (bridge timeout): then the figure is not the
+        # experiment's, but the path must still never have been far from the robot
+        if st.pauses == 0:
+            assert rms == pytest.approx(ref["rms_error_mm"], rel=0.3)
+        assert float(err_mm.max()) < 3.0, (rms, st)

@@ -7,6 +7,15 @@ input is missing, malformed, mismatched or while the law refuses (singular state
 unreachable desired pose) — the bridge's watchdog then zeroes the output — and says
 why in the log (throttled) and on /diagnostics.
 
+It follows ``bridge_state`` (ros_plumbing.inputs.BridgeLink): no command before the
+bridge's state is known (so the first command does not depend on which message came
+first), and while the bridge does not apply the commands of a sample (not enabled,
+enabled after that sample, or its state stale for ``input_timeout``) the law runs
+frozen (``PoseController.adapt`` False): the integral / adaptive estimate stay as they
+are, and the commands it still sends (what lets a timed-out bridge resume) wind
+nothing up.  Each change is logged once; /diagnostics names it, and the age of every
+input (pose, desired, bridge_state), ERROR for an input that stopped.
+
 Parameters: ``controller`` (the law), ``gains.*`` overriding the robot description's
 gains (empty = the description's), ``apply_effort_limit`` (saturate to the actuators'
 limits, flagged in controller_state and counted).  Service ``reset`` (std_srvs/Trigger)
@@ -30,6 +39,7 @@ from robot_models.controllers import CONTROLLER_ORDER, Reference, make_controlle
 
 from ros_plumbing import diagnostics as diag
 from ros_plumbing import parameters as params
+from ros_plumbing.inputs import BridgeLink, InputWatch, check_all, with_inputs
 from ros_plumbing.messages import controller_state_codec, desired_codec, effort_codec, pose_codec
 from ros_plumbing.stats import RollingStats
 from ros_plumbing.node_main import NodeConfigError, run, stream_qos
@@ -56,6 +66,7 @@ class ControllerNode(Node):
                                "effort_limit (flagged and counted); the bridge limits it again.")
         self.dt_nominal = params.declare(self, "dt", 0.001, "Nominal sample period (s), used when two "
                                          "consecutive stamps do not give it.", lo=1e-5, hi=0.1)
+        self.input_timeout = params.declare_input_timeout(self)
         try:
             self.ctrl = make_controller(name, m, gains, self.desc.chain.effort_limit
                                         if (limit and self.desc.chain is not None) else None)
@@ -75,7 +86,9 @@ class ControllerNode(Node):
         self.desired = {}         # stamp -> payload, the last few references
         self.last_stamp = None
         self.last_command = None
-        self.counts = {"commands": 0, "refused": 0, "rejected_inputs": 0, "unmatched": 0, "saturated": 0}
+        self.counts = {"commands": 0, "refused": 0, "rejected_inputs": 0, "unmatched": 0, "saturated": 0,
+                       "frozen_steps": 0}
+        self.frozen_why = "no bridge_state received yet"     # why the law does not adapt ('' adapting)
         self.last_reason = ""
         self.compute_us = RollingStats()
         self.throttle = diag.Throttle()
@@ -88,8 +101,14 @@ class ControllerNode(Node):
         self.create_subscription(Float64MultiArray, "desired", self.on_desired, stream_qos(reliable, depth=4),
                                  raw=True)
         self.create_service(Trigger, "~/reset", self.on_reset)
+        log = self.get_logger()
+        self.watches = [InputWatch("pose", self.input_timeout, log), InputWatch("desired", self.input_timeout, log)]
+        self.pose_watch, self.desired_watch = self.watches
+        self.link = BridgeLink(self, self.input_timeout, on_change=self._on_bridge_state)
+        self.watches.append(self.link.watch)
         self.diag_pub = self.create_publisher(diag.DiagnosticArray, "/diagnostics", 10)
         self.create_timer(0.5, self.publish_diagnostics)
+        self.create_timer(0.1, self._check_inputs)
         self._warm_up()
         self.get_logger().info(f"{name} controller for {m.name}, gains {self.ctrl.gains}")
 
@@ -102,12 +121,14 @@ class ControllerNode(Node):
             z = np.zeros(m.n)
             self.ctrl.compute(st, Reference(home.chi.copy(), z, z), self.dt_nominal)
         self.ctrl.reset()
+        self.ctrl.adapt = False      # until the bridge is known to apply the commands
 
     # ------------------------------------------------------------------ inputs
     def on_pose(self, raw):
         stamp, payload, why = self.pose_codec.decode_raw(raw)
         if stamp is None:
             return self._reject(f"pose rejected: {why}")
+        self.pose_watch.seen()
         self.pose = (stamp, payload)
         self.step()
 
@@ -115,11 +136,20 @@ class ControllerNode(Node):
         stamp, payload, why = self.desired_codec.decode_raw(raw)
         if stamp is None:
             return self._reject(f"desired rejected: {why}")
+        self.desired_watch.seen()
         self.desired[stamp] = payload
         if len(self.desired) > 8:
             del self.desired[min(self.desired)]
         if self.pose is not None and self.pose[0] == stamp:
             self.step()              # the pose of this sample came first and waited for it
+
+    def _on_bridge_state(self, previous, current):
+        if self.pose is not None and self.pose[0] != self.last_stamp:
+            self.step()              # a sample that waited for the bridge's state
+
+    def _check_inputs(self):
+        if check_all(self.watches):
+            self.publish_diagnostics()
 
     def _reject(self, reason):
         self.counts["rejected_inputs"] += 1
@@ -146,7 +176,13 @@ class ControllerNode(Node):
             if self.last_command is not None:
                 self.cmd_pub.publish(self.last_command)
             return
+        if self.link.state is None:
+            self._say(f"no command for sample {ps} ns: no bridge_state received yet")
+            return
         t0 = time.perf_counter_ns()
+        engaged, why = self.link.engaged(ps)
+        if not engaged or not self.ctrl.adapt:
+            self._freeze(why)
         n, mm = self.model.n, self.model.m
         dt = self.dt_nominal
         if self.last_stamp is not None and 0 < ps - self.last_stamp <= 10 * int(self.dt_nominal * 1e9):
@@ -164,6 +200,8 @@ class ControllerNode(Node):
         self.cmd_pub.publish(cmd)
         self.last_command = cmd
         self.counts["commands"] += 1
+        if not engaged:
+            self.counts["frozen_steps"] += 1
         if out.saturated.any():
             self.counts["saturated"] += 1
         sp = self.state_payload
@@ -178,6 +216,18 @@ class ControllerNode(Node):
         self.state_pub.publish(self.state_codec.serialized(ps, sp))
         self.compute_us.add((time.perf_counter_ns() - t0) / 1e3)
 
+    def _freeze(self, why: str):
+        """The law adapts iff the bridge applies the commands (why == ''); said once per change."""
+        adapt = not why
+        self.frozen_why = why
+        if adapt == self.ctrl.adapt:
+            return
+        self.ctrl.adapt = adapt
+        if adapt:
+            self.get_logger().info("the bridge applies the commands: the law adapts")
+        else:
+            self.get_logger().warning(f"the bridge does not apply the commands ({why}): internal state frozen")
+
     def on_reset(self, request, response):
         self.ctrl.reset()
         response.success = True
@@ -190,7 +240,12 @@ class ControllerNode(Node):
             level, msg = diag.WARN, self.last_reason
         if self.counts["commands"] == 0:
             level, msg = diag.WARN, self.last_reason or "no inputs yet (pose, desired)"
+        elif self.frozen_why:
+            level, msg = diag.WARN, f"internal state frozen: {self.frozen_why}"
+        level, msg, ages = with_inputs(level, msg, self.watches)
         values = dict(self.counts)
+        values.update(ages)
+        values["adapting"] = not self.frozen_why
         values["compute_us"] = self.compute_us.summary()
         values["controller"] = self.ctrl.name
         values["scheduling"] = self.scheduling

@@ -6,7 +6,8 @@ chi_dot = J_A q_dot, and publishes ``pose`` (Float64MultiArray: chi, chi_dot, rh
 rho_dot, stamped with the sample) and ``configuration`` (JointState of the active and passive
 joints, for visualisation).  A sample it cannot solve (no assembly, singular) is not
 published, so nothing downstream acts on it; the reason goes to the log (throttled)
-and to /diagnostics, with the singularity margins.
+and to /diagnostics, with the singularity margins.  ``joint_states`` not received for
+``input_timeout`` is reported (ERROR in /diagnostics with its age, once in the log).
 """
 from __future__ import annotations
 
@@ -23,6 +24,7 @@ from std_msgs.msg import Float64MultiArray
 
 from ros_plumbing import diagnostics as diag
 from ros_plumbing import parameters as params
+from ros_plumbing.inputs import InputWatch, check_all, with_inputs
 from ros_plumbing.messages import JointStateInput, joint_state, pose_codec
 from ros_plumbing.stats import RollingStats
 from ros_plumbing.node_main import run, stream_qos
@@ -39,6 +41,7 @@ class ForwardKinematicsNode(Node):
         self.config_divider = params.declare(
             self, "configuration_divider", 10, "Publish `configuration` (for visualisation) every this many "
             "samples (10: 100 Hz at 1 kHz); `pose` is published every sample.", lo=1, hi=1000)
+        self.input_timeout = params.declare_input_timeout(self)
         self.codec = pose_codec(m)
         self.config_msg = None
         self.names = list(m.joint_names) + list(m.passive_names)
@@ -57,14 +60,17 @@ class ForwardKinematicsNode(Node):
         self.js_in = JointStateInput(m.joint_names)
         # raw: the bytes are read in place (ros_plumbing.cdr), rclpy's message objects cost ~10x
         self.sub = self.create_subscription(JointState, "joint_states", self.on_joint_states, qos, raw=True)
+        self.js_watch = InputWatch("joint_states", self.input_timeout, self.get_logger())
         self.diag_pub = self.create_publisher(diag.DiagnosticArray, "/diagnostics", 10)
         self.create_timer(0.5, self.publish_diagnostics)
+        self.create_timer(0.1, self._check_inputs)
         # compile / load the kernels now, not on the first live sample
         m.state_from_joints(m.home(), np.zeros(m.n))
 
     def on_joint_states(self, raw: bytes):
         t0 = time.perf_counter_ns()
         stamp, q, qd, why = self.js_in.read(raw)
+        self.js_watch.seen()
         if q is None:
             self.rejected += 1
             self._warn(f"joint_states rejected: {why}")
@@ -91,6 +97,10 @@ class ForwardKinematicsNode(Node):
                 self.min_margins[k] = v
         self.compute_us.add((time.perf_counter_ns() - t0) / 1e3)
 
+    def _check_inputs(self):
+        if check_all([self.js_watch]):
+            self.publish_diagnostics()
+
     def _warn(self, reason):
         self.last_reason = reason
         if self.throttle(reason[:24]):
@@ -103,8 +113,9 @@ class ForwardKinematicsNode(Node):
             level, msg = diag.ERROR, self.last_reason
         elif margin < self.model.singularity_margin:
             level, msg = diag.WARN, f"near a singularity: smallest measure {margin:.3f}"
+        level, msg, ages = with_inputs(level, msg, [self.js_watch])
         values = {"published": self.published, "failed": self.failed, "rejected": self.rejected,
-                  "compute_us": self.compute_us.summary()}
+                  "compute_us": self.compute_us.summary(), **ages}
         values.update({f"min_{k}": v for k, v in self.min_margins.items()})
         values["scheduling"] = self.scheduling
         self.min_margins = {}

@@ -2,11 +2,34 @@
 
 Driven by ``joint_states``: when the sample stamped t_k arrives it publishes
 ``desired`` for the *next* sample, t_k + dt (and for t_k itself if that was not
-published already, e.g. after a skipped sample), with the trajectory evaluated at
-t - t_0, where t_0 is the stamp of the first sample on which the robot was found at
-the trajectory's start pose (within ``max_start_error``).  The reference of a sample
-is therefore at the controller before the sample's pose, and realtime and lockstep
-runs use exactly the same reference.
+published already, e.g. after a skipped sample), so the reference of a sample is at
+the controller before the sample's pose.  When the bridge publishes the same sample
+again (lockstep: it waits for that sample's command), the references of that sample
+and the next are published again, so a controller that subscribed late still gets
+them.
+
+It runs the path only while the loop is closed (docs/INTERFACES.md, "Start-up
+handshake" and "When the loop opens"), following ``bridge_state``:
+
+* ``waiting``   until the robot is at the trajectory's start pose (``max_start_error``);
+* ``holding``   the start pose (zero velocity and acceleration) until the bridge applies
+  the controller's commands: realtime, ``bridge_state.closed`` for ``start_samples``
+  samples of one enable epoch; lockstep, the bridge enabled for that sample (it holds
+  the plant at a sample until its command came). The path starts at that sample
+  (``t0``), so its first reference is the one the bridge applies first;
+* ``running``   the path at t - t_0 (the same references in realtime and lockstep);
+* ``paused``    when the bridge stops applying the commands (timeout, e-stop, fault,
+  disabled, a new enable, or its state stale for ``input_timeout``): the path clock
+  stands, and the reference follows the measured pose and velocity (zero
+  acceleration), so that whatever the controller computes is what its law gives at the
+  state the robot is in (zero error);
+* ``rejoining`` once the loop is closed again: a quintic (pose, velocity and
+  acceleration continuous) from the measured pose and velocity back onto the path at
+  the time it was paused, at least ``resume_time`` long and no faster than
+  ``resume_speed``; then ``running`` again.  Resuming never asks for a jump.
+
+The state goes to ``trajectory_state`` (ros_plumbing.trajectory_state, latched) on
+every change and to /diagnostics, with the age of each input.
 
 The trajectory comes from the robot description (thesis experiment by default) and
 ``trajectory.*`` parameters override it; it is checked against the robot's workspace,
@@ -20,8 +43,10 @@ if __name__ == "__main__":     # a process of its own: a stop signal from now on
     stop_signals.install()
 
 import math
+import time
 
 import numpy as np
+from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -29,11 +54,16 @@ from std_msgs.msg import Float64MultiArray
 from robot_models.base import ConfigError
 from robot_models.trajectories import TrajectoryError, make_trajectory
 
+from ros_plumbing import bridge_state, trajectory_state
 from ros_plumbing import diagnostics as diag
 from ros_plumbing import parameters as params
+from ros_plumbing.inputs import BridgeLink, InputWatch, check_all, with_inputs
 from ros_plumbing.messages import JointStateInput, desired_codec
 from ros_plumbing.node_main import NodeConfigError, run, stream_qos
 
+from .replan import Rejoin
+
+WAITING, HOLDING, RUNNING, PAUSED, REJOINING = "waiting", "holding", "running", "paused", "rejoining"
 SCALAR_KEYS = ("radius", "omega", "kappa", "duration", "move_time")
 ARRAY_KEYS = ("start", "center", "goal", "chi0", "A", "B", "C")
 
@@ -68,6 +98,18 @@ class TrajectoryNode(Node):
         self.max_start_error = params.declare(
             self, "max_start_error", 0.005, "Largest distance (m, or rad for angles) between the measured "
             "pose and the trajectory's start for the motion to begin.", lo=0.0, hi=1.0)
+        self.start_samples = params.declare(
+            self, "start_samples", 20, "realtime: the path starts once the bridge has applied the "
+            "controller's commands (bridge_state closed) for this many samples of one enable epoch; the "
+            "start pose is held until then. lockstep: not used (the bridge holds the plant at a sample "
+            "until its command came).", lo=1, hi=100000)
+        self.resume_time = params.declare(
+            self, "resume_time", 0.5, "Shortest duration [s] of the move from the measured pose back onto "
+            "the path after a pause.", lo=0.01, hi=60.0)
+        self.resume_speed = params.declare(
+            self, "resume_speed", 0.05, "Largest speed of that move per coordinate [m/s or rad/s], unless "
+            "the path is faster where it joins it; the move is made longer to keep it.", lo=1e-4, hi=10.0)
+        self.input_timeout = params.declare_input_timeout(self)
         try:
             self.traj = make_trajectory(spec, m.n)
             report = self.traj.validate(m)
@@ -78,70 +120,269 @@ class TrajectoryNode(Node):
             f"measure {report['min_margin']:.3f} at t = {report['min_margin_time']:.3f} s")
         self.codec = desired_codec(m.pose_names, m.pose_units)
         self.buf = np.zeros(3 * m.n)
-        self.t0_ns = None
-        self.last_published = None
         self.dt_ns = int(round(1e9 * params.declare(self, "dt", 0.001, "Sample period of the bridge (s).",
                                                     lo=1e-5, hi=0.1)))
+        n = m.n
+        self.start_chi = self.traj.sample(0.0)[0].copy()
+        self.hold = np.zeros(3 * n)             # the start pose at rest
+        self.hold[:n] = self.start_chi
+        self.follow = np.zeros(3 * n)           # paused: the measured pose and velocity
+        self.zero_n = np.zeros(n)
+        # the run
+        self.phase = WAITING
+        self.reason = "no joint_states yet"
+        self.t0_ns = -1                         # stamp of the sample at which the path started
+        self.t_origin_ns = 0                    # running: path time of stamp s is s - t_origin
+        self.path_ns = 0                        # paused: path time to rejoin at
+        self.rejoin: Rejoin | None = None
+        self.rejoin_start_ns = self.rejoin_end_ns = 0
+        self.run_epoch = -1
+        self.closed_epoch, self.closed_count = -1, 0
+        self.pauses = 0
+        self.stood_ns = 0
+        self.pause_from_ns = 0
+        self.last_stamp = None
+        self.last_path_ns = 0
+        self.sent: dict[int, np.ndarray] = {}   # stamp -> reference published (the last few)
+        self.pending = None                     # lockstep: (stamp, q) waiting for bridge_state
+        self.prev_rho = None
         self.published = 0
         self.rejected = 0
         self.last_reason = ""
         self.throttle = diag.Throttle()
         self.pub = self.create_publisher(Float64MultiArray, "desired", stream_qos(reliable, depth=4))
+        self.state_pub = self.create_publisher(DiagnosticStatus, trajectory_state.TOPIC, bridge_state.qos())
         self.js_in = JointStateInput(m.joint_names)
+        self.js_watch = InputWatch("joint_states", self.input_timeout, self.get_logger())
+        self.link = BridgeLink(self, self.input_timeout, on_change=self._on_bridge_state)
         self.sub = self.create_subscription(JointState, "joint_states", self.on_joint_states, stream_qos(reliable),
                                             raw=True)
         self.diag_pub = self.create_publisher(diag.DiagnosticArray, "/diagnostics", 10)
         self.create_timer(0.5, self.publish_diagnostics)
-        self.start_chi = self.traj.sample(0.0)[0]
+        self.create_timer(0.1, self._check_inputs)
+        self._set_phase(WAITING, "no joint_states yet")
+        m.state_from_joints(m.home(), self.zero_n)     # compile / load the kernels now
 
+    # ------------------------------------------------------------------ inputs
     def on_joint_states(self, raw: bytes):
-        stamp, q, _, why = self.js_in.read(raw)
+        stamp, q, qd, why = self.js_in.read(raw)
         if stamp is None:
             self._reject(f"joint_states rejected: {why}")
             return
-        if self.t0_ns is None:
-            if q is None:
-                self._reject(f"joint_states rejected: {why}")
+        self.js_watch.seen()
+        if stamp == self.last_stamp and stamp in self.sent:
+            # the bridge publishes this sample again: it waits for its command (lockstep)
+            for s in (stamp, stamp + self.dt_ns):
+                if s in self.sent:
+                    self._send(s, self.sent[s])
+            return
+        if self.last_stamp is not None and stamp < self.last_stamp:
+            self.sent.clear()
+            if self.phase in (RUNNING, REJOINING):
+                self._pause(stamp, "joint_states went back in time (a new bridge)")
+        self.last_stamp = stamp
+        self.pending = None
+        self._step(stamp, q, qd)
+
+    def _on_bridge_state(self, previous, current):
+        if self.pending is not None:          # lockstep: the sample that waited for the bridge's state
+            stamp, q, qd = self.pending
+            self.pending = None
+            self._step(stamp, q, qd)
+
+    def _check_inputs(self):
+        if check_all([self.js_watch, self.link.watch]):
+            self.publish_diagnostics()
+
+    # ------------------------------------------------------------- the phases
+    def _step(self, stamp: int, q, qd):
+        phase = self.phase
+        if phase in (WAITING, HOLDING):
+            self._before_start(stamp, q, qd)
+            return
+        if phase in (RUNNING, REJOINING):
+            ok, why = self._engaged(stamp)
+            if ok:
+                if phase == REJOINING and stamp >= self.rejoin_end_ns:
+                    self.stood_ns += stamp - self.pause_from_ns
+                    self._set_phase(RUNNING, f"back on the path at {self._path_s(stamp):.3f} s")
+                self._publish_ahead(stamp)
                 return
-            fk = self.model.forward_kinematics(q)
-            if not fk.success:
-                self._reject(f"waiting: direct kinematics failed at q = {q.tolist()}: {fk.reason}")
+            self._pause(stamp, why)
+        # paused: the reference is the measured pose and velocity
+        st = self._measure(q, qd)
+        if st is None:
+            return
+        n = self.model.n
+        self.follow[:n] = st.chi
+        self.follow[n:2 * n] = st.chi_dot
+        ok, why = self._engaged(stamp, resuming=True)
+        if ok:
+            self._plan_rejoin(stamp)
+        else:
+            self.reason = why
+        self._publish_ahead(stamp)
+
+    def _before_start(self, stamp: int, q, qd):
+        if self.phase == WAITING:
+            st = self._measure(q, qd)
+            if st is None:
                 return
-            err = float(np.abs(self.model.pose_error(self.start_chi, fk.chi)).max())
+            err = float(np.abs(self.model.pose_error(self.start_chi, st.chi)).max())
             if err > self.max_start_error:
                 self._reject(f"waiting: the robot is {err:.4g} away from the trajectory start "
                              f"{self.start_chi.tolist()} (max_start_error {self.max_start_error})")
                 return
-            self.t0_ns = stamp
-            self.get_logger().info(f"trajectory started at stamp {stamp} ns")
-        if stamp < self.t0_ns:
-            return
-        if self.last_published is None or self.last_published < stamp:
+            self._set_phase(HOLDING, "holding the start pose until the bridge applies the controller's "
+                                     "commands")
+        s = self.link.state
+        if self.mode == "lockstep":
+            if s is None:
+                # the bridge waits for this sample's command: decide once its state is known,
+                # so that the start sample does not depend on which message came first
+                self.pending = (stamp, q, qd)
+                self.reason = "waiting for bridge_state"
+                return
+            start, why = self.link.engaged(stamp)
+        else:
+            if s is not None and s.closed and self.link.fresh():
+                if s.epoch != self.closed_epoch:
+                    self.closed_epoch, self.closed_count = s.epoch, 0
+                self.closed_count += 1
+            else:
+                self.closed_count = 0
+            start = self.closed_count >= self.start_samples
+            why = (f"loop closed for {self.closed_count} of {self.start_samples} samples" if self.closed_count
+                   else f"bridge not applying the commands ({s.state}: {s.reason})" if s is not None
+                   else "no bridge_state received yet")
+        if start:
+            self.t0_ns = self.t_origin_ns = stamp
+            self.run_epoch = s.epoch
+            self.get_logger().info(f"trajectory started at stamp {stamp} ns (bridge epoch {s.epoch})")
+            self._set_phase(RUNNING, "the loop is closed")
+        else:
+            self.reason = why
+        self._publish_ahead(stamp)
+
+    def _engaged(self, stamp: int, resuming: bool = False) -> tuple[bool, str]:
+        ok, why = self.link.engaged(stamp)
+        s = self.link.state
+        if not ok:
+            return False, why
+        if resuming:
+            if self.mode != "lockstep" and not s.closed:
+                return False, "bridge enabled, waiting for it to apply the commands"
+            return True, ""
+        if s.epoch != self.run_epoch:
+            return False, f"bridge enabled again (epoch {s.epoch}): the loop was open"
+        return True, ""
+
+    def _pause(self, stamp: int, why: str):
+        if self.phase == RUNNING:
+            self.path_ns = self.last_path_ns
+            self.pause_from_ns = stamp
+        self.pauses += 1
+        self.get_logger().warning(f"paused at path time {self.path_ns * 1e-9:.3f} s: {why}")
+        self._set_phase(PAUSED, why)
+
+    def _plan_rejoin(self, stamp: int):
+        n = self.model.n
+        start = self.follow.copy()                   # the measured pose and velocity
+        chi = start[:n]
+        end = self.traj.sample_flat(self.path_ns * 1e-9).copy()
+        end[:n] = chi + self.model.pose_error(end[:n], chi)     # angles: the short way round
+        move = Rejoin.plan(start, end, self.resume_time, self.resume_speed)
+        T_ns = int(math.ceil(move.T * 1e9 / self.dt_ns)) * self.dt_ns
+        self.rejoin = Rejoin(start[:n], start[n:2 * n], start[2 * n:], end[:n], end[n:2 * n], end[2 * n:],
+                             T_ns * 1e-9)
+        self.rejoin_start_ns = stamp
+        self.rejoin_end_ns = stamp + T_ns
+        self.t_origin_ns = self.rejoin_end_ns - self.path_ns
+        self.run_epoch = self.link.state.epoch
+        dist = float(np.abs(end[:n] - chi).max())
+        self.get_logger().info(f"rejoining the path at {self.path_ns * 1e-9:.3f} s from the measured pose "
+                               f"({dist * 1e3:.2f} mm/mrad away) in {T_ns * 1e-9:.3f} s")
+        self._set_phase(REJOINING, f"back onto the path at {self.path_ns * 1e-9:.3f} s in {T_ns * 1e-9:.3f} s")
+
+    # ------------------------------------------------------------ references
+    def _reference(self, stamp: int) -> np.ndarray:
+        phase = self.phase
+        if phase in (WAITING, HOLDING):
+            return self.hold
+        if phase == PAUSED:
+            return self.follow
+        if phase == REJOINING and stamp < self.rejoin_end_ns:
+            return self.rejoin.sample_flat((stamp - self.rejoin_start_ns) * 1e-9, self.buf)
+        path = stamp - self.t_origin_ns
+        self.last_path_ns = path
+        return self.traj.sample_flat(path * 1e-9, self.buf)
+
+    def _publish_ahead(self, stamp: int):
+        if stamp not in self.sent:
             self._publish(stamp)
         self._publish(stamp + self.dt_ns)
 
-    def _publish(self, stamp):
-        self.traj.sample_flat((stamp - self.t0_ns) * 1e-9, self.buf)
-        self.pub.publish(self.codec.serialized(stamp, self.buf))
-        self.last_published = stamp
+    def _publish(self, stamp: int):
+        ref = self._reference(stamp)
+        self.sent[stamp] = ref.copy()
+        if len(self.sent) > 4:
+            del self.sent[min(self.sent)]
+        self._send(stamp, ref)
+
+    def _send(self, stamp: int, ref):
+        self.pub.publish(self.codec.serialized(stamp, ref))
         self.published += 1
+
+    # ----------------------------------------------------------------- helpers
+    def _measure(self, q, qd):
+        """The measured state (pose, pose velocity: direct kinematics continuing the branch), or None."""
+        if q is None:
+            return None
+        st = self.model.state_from_joints(q, qd, guess=self.prev_rho)
+        if not st.ok:
+            self._reject(f"direct kinematics failed at q = {q.tolist()}: {st.reason}")
+            return None
+        self.prev_rho = st.rho.copy()
+        return st
+
+    def _path_s(self, stamp: int) -> float:
+        return (stamp - self.t_origin_ns) * 1e-9
+
+    def _set_phase(self, phase: str, reason: str):
+        self.phase = phase
+        self.reason = reason
+        self.state_pub.publish(trajectory_state.encode(self._state(), self._diag_name()))
+
+    def _state(self) -> trajectory_state.TrajectoryState:
+        path = self.last_path_ns if self.phase in (RUNNING, REJOINING) else self.path_ns
+        phase = self.phase
+        if phase == RUNNING and path * 1e-9 >= self.traj.duration:
+            phase = "finished"
+        return trajectory_state.TrajectoryState(
+            state=phase, reason=self.reason, t0_ns=self.t0_ns, path_time=path * 1e-9 if self.t0_ns >= 0 else 0.0,
+            pauses=self.pauses, stood_s=self.stood_ns * 1e-9, epoch=max(self.run_epoch, 0))
 
     def _reject(self, reason: str):
         self.rejected += 1
-        self.last_reason = reason
+        self.last_reason = self.reason = reason
         if self.throttle(reason[:20]):
             self.get_logger().warning(reason)
 
+    def _diag_name(self) -> str:
+        return f"{self.get_namespace().strip('/')}/trajectory"
+
     def publish_diagnostics(self):
-        t = 0.0 if self.t0_ns is None else (self.last_published - self.t0_ns) * 1e-9
-        started = self.t0_ns is not None
-        level = diag.OK if started else diag.WARN
-        msg = "running" if started else (self.last_reason or "waiting for joint_states")
-        st = diag.status(f"{self.get_namespace().strip('/')}/trajectory", self.model.name, level, msg, {
-            "published": self.published, "rejected": self.rejected, "approx_time_s": t,
-            "duration_s": self.traj.duration, "finished": started and t >= self.traj.duration,
-            "scheduling": self.scheduling})
-        self.diag_pub.publish(diag.diagnostics_msg(self, [st]))
+        st = self._state()
+        self.state_pub.publish(trajectory_state.encode(st, self._diag_name()))
+        level = diag.OK if st.state in (RUNNING, "finished") else diag.WARN
+        level, msg, ages = with_inputs(level, f"{st.state}: {st.reason}", [self.js_watch, self.link.watch])
+        values = {"state": st.state, "published": self.published, "rejected": self.rejected,
+                  "approx_time_s": st.path_time, "duration_s": self.traj.duration,
+                  "finished": st.state == "finished", "t0_ns": st.t0_ns, "pauses": st.pauses,
+                  "stood_s": st.stood_s, "scheduling": self.scheduling}
+        values.update(ages)
+        status = diag.status(self._diag_name(), self.model.name, level, msg, values)
+        self.diag_pub.publish(diag.diagnostics_msg(self, [status]))
 
 
 def main(args=None, default_robot: str = "fivebar") -> int:

@@ -18,6 +18,7 @@ from pose_control.forward_kinematics_node import ForwardKinematicsNode  # noqa: 
 from ros_plumbing.messages import effort_codec, joint_state  # noqa: E402
 from ros_plumbing.node_main import NodeConfigError, make_executor, stream_qos  # noqa: E402
 from pose_control.trajectory_node import TrajectoryNode  # noqa: E402
+from ros_plumbing import bridge_state  # noqa: E402
 from robot_models.description import load_description  # noqa: E402
 from robot_models.signal_chain import EncoderDecoder, VelocityEstimator  # noqa: E402
 from robot_models.simulate import build_run  # noqa: E402
@@ -35,6 +36,14 @@ class LockstepBridge(Node):
         self.commands = {}
         self.event = threading.Event()
         self.create_subscription(Float64MultiArray, "effort_command", self.on_cmd, qos)
+        # what the nodes need to know of a bridge: it is enabled from sample 0 (ros_plumbing.bridge_state)
+        self.state_pub = self.create_publisher(bridge_state.DiagnosticStatus, bridge_state.TOPIC, bridge_state.qos())
+        self.create_timer(0.1, self.publish_state)
+        self.publish_state()
+
+    def publish_state(self):
+        st = bridge_state.BridgeState(state="enabled", reason="enabled", accept_from_ns=0, epoch=1)
+        self.state_pub.publish(bridge_state.encode(st, "fake_bridge"))
 
     def on_cmd(self, msg):
         stamp, tau, why = self.codec.decode(msg)

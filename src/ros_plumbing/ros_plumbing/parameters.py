@@ -97,3 +97,11 @@ def declare_mode(node: Node) -> tuple[str, bool]:
     except Exception as exc:
         raise NodeConfigError(f"parameter qos_reliable: {exc}") from None
     return mode, (mode == "lockstep") if rel is None else bool(rel)
+
+
+def declare_input_timeout(node: Node) -> float:
+    """``input_timeout``: an input not received for this long is stale (ros_plumbing.inputs)."""
+    return declare(node, "input_timeout", 0.5, "An input (topic) not received for this long [s] is stale: "
+                   "reported as ERROR in /diagnostics with its age and once in the log; a stale "
+                   "bridge_state opens the loop for the trajectory (pause) and the controller (freeze). "
+                   "The bridge publishes bridge_state at 10 Hz.", lo=0.05, hi=60.0)

@@ -6,7 +6,9 @@
 starts ``hw_bridge`` (``--backend sim``: the emulated DAQ, amplifiers and robot; or
 ``--backend hardware`` with ``--bridge-param can.interface:=socketcan`` ...), the
 ``forward_kinematics``, ``trajectory`` and ``controller`` nodes, each its own process
-in the robot's namespace; records ``controller_state`` and ``/diagnostics`` until the trajectory's last sample; stops the nodes with SIGINT (the
+in the robot's namespace; records ``controller_state`` and ``/diagnostics`` from the
+sample at which the trajectory started (after the start-up handshake) to its last
+sample (``metrics`` says ``ok: false`` if the loop opened meanwhile); stops the nodes with SIGINT (the
 bridge last, so the output is zeroed by its watchdog and then by its own shutdown);
 checks that every process exited 0; and writes ``metrics.json`` (the shape of
 ``robot_models.simulate``'s, plus a ``ros`` section with the bridge's timing figures
@@ -219,6 +221,12 @@ def run_stack(robot: str, controller: str, mode: str, duration: float, out: str,
         rec.internal.pop("theta_hat", None)
     rec.ok = status == "ok"
     rec.reason = why
+    traj = recorder.trajectory
+    if rec.ok and traj is not None and traj.pauses:
+        # the bridge stopped applying the commands during the run: not the experiment asked for
+        rec.ok = False
+        rec.reason = (f"the loop opened {traj.pauses} time(s): the trajectory paused and rejoined the path "
+                      f"({traj.stood_s:.3f} s of path clock stood still)")
     m = metrics(rec, desc.model.angular_pose_indices, desc.model.effort_units)
     m["missing_samples"] = missing
     diag = {}
@@ -231,7 +239,9 @@ def run_stack(robot: str, controller: str, mode: str, duration: float, out: str,
                                                                 1e-9), 1),
            "exit_codes": codes, "cpu_percent": {k: round(v, 1) for k, v in stack.cpu.items()},
            "cpu_percent_running": {k: round(v, 1) for k, v in stack.cpu_window.items()},
-           "diagnostics": diag}
+           "diagnostics": diag,
+           "trajectory": None if traj is None else {"t0_ns": traj.t0_ns, "pauses": traj.pauses,
+                                                     "stood_s": traj.stood_s, "state": traj.state}}
     doc_extra = {"source": "stack_bringup.bringup (ROS 2 stack)", "ros": ros}
     if status != "ok":
         doc_extra["error"] = why

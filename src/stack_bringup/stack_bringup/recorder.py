@@ -1,8 +1,10 @@
-"""Records a run of the stack: controller_state and /diagnostics.
+"""Records a run of the stack: controller_state, trajectory_state and /diagnostics.
 
-Samples are indexed by their stamp, k = (t_k - t_0) / dt with t_0 the stamp of the
-first controller_state, so a lost or repeated message cannot shift the record; the
-number of samples missing is counted.
+Samples are indexed by their stamp, k = (t_k - t_0) / dt with t_0 the stamp at which
+the trajectory started its path (``trajectory_state.t0_ns``: after the start-up
+handshake, docs/INTERFACES.md), so the samples of the hold before it are not part of
+the record and a lost or repeated message cannot shift it; the number of samples
+missing is counted.  ``trajectory`` keeps the latest trajectory_state (its pauses).
 """
 from __future__ import annotations
 
@@ -15,6 +17,9 @@ from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray
 
+from diagnostic_msgs.msg import DiagnosticStatus
+
+from ros_plumbing import bridge_state, trajectory_state
 from ros_plumbing.cdr import parse_float64_multiarray
 from ros_plumbing.messages import STAMP_WORDS
 
@@ -35,6 +40,10 @@ class Recorder(Node):
         self.done = threading.Event()
         self.diagnostics: dict[str, dict] = {}
         self.diag_levels: dict[str, int] = {}
+        self.trajectory: trajectory_state.TrajectoryState | None = None
+        self._early: dict[int, np.ndarray] = {}     # controller_state received before t0 was known
+        self.create_subscription(DiagnosticStatus, trajectory_state.TOPIC, self.on_trajectory_state,
+                                 bridge_state.qos())
         self.create_subscription(Float64MultiArray, "controller_state", self.on_state,
                                  QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000,
                                             reliability=ReliabilityPolicy.RELIABLE), raw=True)
@@ -49,7 +58,26 @@ class Recorder(Node):
             data = parsed[1]
         stamp = int(data[0]) * 1_000_000_000 + int(data[1])
         if self.t0 is None:
-            self.t0 = stamp
+            self._early[stamp] = np.asarray(data)
+            if len(self._early) > 100000:          # a long hold: keep its last 100 s
+                del self._early[next(iter(self._early))]
+            return
+        self._row(stamp, data)
+
+    def on_trajectory_state(self, msg):
+        st, _ = trajectory_state.decode(msg)
+        if st is None:
+            return
+        self.trajectory = st
+        if self.t0 is None and st.started:
+            self.t0 = st.t0_ns
+            for stamp in sorted(self._early):
+                if stamp >= self.t0:
+                    self._row(stamp, self._early[stamp])
+            self._early.clear()
+
+    def _row(self, stamp, data):
+        if not self.received:
             self.first_arrival = time.monotonic()
         self.last_arrival = time.monotonic()
         k = (stamp - self.t0) // self.dt_ns
