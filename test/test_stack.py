@@ -224,14 +224,16 @@ def _no_process_outlives_its_test():
             p.wait()
 
 
-def start(module, domain, *params, pipe=False):
+def start(module, domain, *params, pipe=False, group=None):
     """The node as a process; its output goes to a file (an undrained pipe would block it)
-    unless ``pipe`` (the caller then reads it with communicate())."""
+    unless ``pipe`` (the caller then reads it with communicate()).  ``group``: the
+    process group to join (0: a new one, with the process's pid as its id)."""
     cmd = [sys.executable, "-m", module, "--ros-args", "-r", "__ns:=/fivebar", "-p", "robot:=fivebar"]
     for p in params:
         cmd += ["-p", p]
     out = subprocess.PIPE if pipe else tempfile.TemporaryFile()
-    proc = subprocess.Popen(cmd, env=env(domain), stdout=out, stderr=subprocess.STDOUT, text=pipe)
+    proc = subprocess.Popen(cmd, env=env(domain), stdout=out, stderr=subprocess.STDOUT, text=pipe,
+                            **({} if group is None else {"process_group": group}))
     proc.log = None if pipe else out
     _STARTED.append(proc)
     return proc
@@ -519,18 +521,31 @@ def wait_until_up(probe, stack, names, timeout=120):
         assert not stack.dead(), {n: stack.tail(n) for n in stack.dead()}
 
 
+def inprocess_trajectory(duration, **over):
+    from robot_models.trajectories import make_trajectory, with_duration
+    desc = load_description("fivebar")
+    return with_duration(make_trajectory(dict(desc.trajectory, **over), desc.model.n), duration)
+
+
+_LAWS = {}
+
+
 def law_at(name, pose_payload, internal, ref_chi, ref_chi_dot):
     """What the law gives at a measured state (FK's pose payload) for a reference, with
-    the given internal state (integral / estimate), as the controller node computes it."""
+    the given internal state (integral / estimate; None: its initial one), as the
+    controller node computes it."""
     from robot_models.controllers import Reference, make_controller
 
-    desc = load_description("fivebar")
-    m = desc.model
+    c = _LAWS.get(name)
+    if c is None:
+        desc = _LAWS.setdefault("", load_description("fivebar"))
+        c = _LAWS[name] = make_controller(name, desc.model, desc.gains_for(name), desc.chain.effort_limit)
+    m = c.model
     n, mm = m.n, m.m
-    c = make_controller(name, m, desc.gains_for(name), desc.chain.effort_limit)
-    if name == "pid":
+    c.reset()
+    if internal is not None and name == "pid":
         c.z[:] = internal
-    elif name == "adaptive":
+    elif internal is not None and name == "adaptive":
         c.theta[:] = internal
     st = m.state_at(pose_payload[2 * n:2 * n + mm], pose_payload[2 * n + mm:2 * n + mm + n], chi=pose_payload[:n])
     return c.compute(st, Reference(ref_chi, ref_chi_dot, np.zeros(n)), 1e-3).tau
@@ -603,3 +618,204 @@ def test_worst_start_order_holds_the_robot_until_the_loop_is_closed(tmp_path, mo
         if st.pauses == 0:
             assert rms == pytest.approx(ref["rms_error_mm"], rel=0.3)
         assert float(err_mm.max()) < 3.0, (rms, st)
+
+
+def test_pause_and_rejoin_ask_for_no_jump_with_any_law(tmp_path):
+    """Lockstep, one bridge, FK and trajectory; the seven laws in turn, each in a fresh
+    controller process.  Each law resumes twice: when it replaces the previous one (the
+    bridge timed out meanwhile) and after an e-stop and enable.  The first efforts after a
+    resume are what the law gives at the measured state with a zero-error reference (the
+    trajectory paused and rejoins from where the robot is); PID's integral and the
+    adaptive estimate stand still while the bridge is e-stopped."""
+    from robot_models.controllers import CONTROLLER_ORDER
+
+    domain, n, ms = 64, 2, 1_000_000
+    probe = Probe(domain, reliable=True)
+    stack = start_stack(tmp_path, domain, "lockstep", ["bridge", "forward_kinematics", "trajectory"],
+                        duration=60.0, params={"bridge": ["lockstep_timeout:=0.2"],
+                                               "trajectory": ["trajectory.kappa:=100.0"]})
+    found = {}
+
+    def newest():
+        return max(probe.cstate) if probe.cstate else -1
+
+    def first_bridge_state(after, cond):
+        return next((b for _, b in probe.bridge[after:] if cond(b)), None)
+
+    last_of_previous = [-1]       # the newest sample the previous law computed
+
+    def one_law(law):
+        stack.params["controller"] = [f"controller:={law}"]
+        before = last_of_previous[0]
+        stack.start("controller")
+        _STARTED.append(stack.procs["controller"])
+        # the first law at speed on the path, the others during their rejoin
+        probe.wait(lambda: newest() > before + 100 * ms and probe.trajectory().state in ("running", "rejoining")
+                   and (before >= 0 or probe.trajectory().path_time > 0.4), 120, f"{law} driving")
+        ev = {"swap": min(s for s in probe.stamps() if s > before) if before >= 0 else None}
+        mark = len(probe.bridge)
+        assert probe.call("estop")
+        estop = probe.wait(lambda: first_bridge_state(mark, lambda b: b.state == "estop"), 10, "estop state")
+        paused = probe.wait(lambda: next((t for _, t in probe.traj[::-1] if t.state == "paused"), None), 30,
+                            f"{law}: paused on e-stop")
+        probe.wait(lambda: newest() > estop.sample * ms + 150 * ms, 30, f"{law}: samples during the e-stop")
+        mark = len(probe.bridge)
+        assert probe.call("enable")
+        en = probe.wait(lambda: first_bridge_state(mark, lambda b: b.epoch > estop.epoch), 10, "enabled")
+        probe.wait(lambda: probe.trajectory().state == "rejoining" and newest() > en.accept_from_ns + 50 * ms,
+                   60, f"{law}: rejoining after enable")
+        ev.update(estop=estop.sample * ms, enable=en.accept_from_ns, paused_at=paused.path_time)
+        proc = stack.procs["controller"]
+        proc.send_signal(signal.SIGINT)
+        ev["exit"] = proc.wait(20)
+        time.sleep(0.3)               # its last messages through this executor
+        last_of_previous[0] = newest()
+        found[law] = ev
+
+    try:
+        probe.run(wait_until_up, probe, stack, ["bridge", "trajectory"])
+        for law in CONTROLLER_ORDER:
+            probe.run(one_law, law)
+    finally:
+        probe.close()
+        codes = stack.stop()
+    assert set(codes.values()) == {0}, codes
+    cs, pose = probe.cstate, probe.pose
+    traj = inprocess_trajectory(60.0, kappa=100.0)
+    report, jumps = [], []
+    for law, ev in found.items():
+        assert ev["exit"] == 0, (law, ev)
+        for what in ("swap", "enable"):
+            k0 = ev[what]
+            if k0 is None:
+                continue
+            worst = 0.0
+            for s in range(k0, k0 + 20 * ms, ms):
+                # the internal state the law started this step with (a new process: its initial one)
+                internal = None if (what == "swap" and s == k0) else cs[s - ms][5 * n:]
+                internal = internal if internal is not None and internal.size else None
+                p = pose[s]
+                expected = law_at(law, p, internal, p[:n], p[n:2 * n])
+                worst = max(worst, float(np.abs(cs[s][2 * n:3 * n] - expected).max()))
+                if what == "enable":
+                    # had the path clock run on through the e-stop, as it did before
+                    chi, chi_dot, _ = traj.sample(ev["paused_at"] + (s - ev["estop"]) * 1e-9)
+                    jumps.append(float(np.abs(law_at(law, p, internal, chi, chi_dot)).max()))
+            report.append((law, what, worst))
+        if law in ("pid", "adaptive"):
+            frozen = [cs[s][5 * n:] for s in sorted(cs) if ev["estop"] + 50 * ms <= s < ev["enable"]]
+            assert len(frozen) > 50 and all(np.array_equal(f, frozen[0]) for f in frozen), law
+    print("largest |effort - law at the measured state, zero-error reference| over the first 20 samples "
+          f"after each resume [N*m]: {[(a, b, round(c, 4)) for a, b, c in report]}; without the pause, "
+          f"at least {min(jumps):.3f}")
+    # 10 % of the actuators' 1 N*m: the lag of the follow reference behind a coasting robot
+    # (one sample, filtered velocity); the path clock running on through the e-stop would ask more
+    assert all(c < 0.1 for _, _, c in report), report
+    assert min(jumps) > 0.1
+
+
+def test_a_stalled_or_killed_node_is_reported_and_the_path_waits(tmp_path):
+    """Realtime.  The controller stalls for 0.3 s (SIGSTOP, what a VM pause does): the
+    bridge times out, the trajectory pauses and rejoins from the measured pose, so the
+    tracking error stays small.  Then the forward-kinematics node is killed: within a
+    second the controller reports its pose input as ERROR and the trajectory is paused;
+    then the bridge is killed: the trajectory and the controller report joint_states /
+    bridge_state.  Each says it once in its log; both exit 0 on SIGINT."""
+    domain = 66
+    probe = Probe(domain, reliable=False)
+    stack = start_stack(tmp_path, domain, "realtime", ["bridge", "forward_kinematics", "trajectory", "controller"],
+                        duration=30.0)
+    got = {}
+
+    def report(name, after_ns, level, *words):
+        """The first /diagnostics status of ``name`` stamped after ``after_ns`` at ``level`` or
+        worse naming all ``words``; (its delay after after_ns in s, message)."""
+        def find():
+            for stamp, nm, lv, msg in probe.diag:
+                if nm == f"fivebar/{name}" and stamp > after_ns and lv >= level and all(w in msg for w in words):
+                    return (stamp - after_ns) * 1e-9, msg
+        return probe.wait(find, 10, f"{name} reporting {words}")
+
+    def scenario():
+        probe.wait(lambda: probe.trajectory() and probe.trajectory().state == "running"
+                   and probe.trajectory().path_time > 1.0, 120, "running at speed")
+        ctrl = stack.procs["controller"]
+        os.kill(ctrl.pid, signal.SIGSTOP)
+        t_stop = time.time_ns()
+        time.sleep(0.3)
+        os.kill(ctrl.pid, signal.SIGCONT)
+        probe.wait(lambda: probe.trajectory().pauses >= 1 and probe.trajectory().state == "running", 30,
+                   "rejoined after the stall")
+        got["stall"] = t_stop
+        t_kill = time.time_ns()
+        stack.procs["forward_kinematics"].kill()
+        got["pose"] = report("controller", t_kill, 2, "pose", "stale")
+        got["paused"] = report("trajectory", t_kill, 1, "paused", "timeout")
+        t_kill = time.time_ns()
+        stack.procs["bridge"].kill()
+        got["joint_states"] = report("trajectory", t_kill, 2, "joint_states", "stale")
+        got["bridge_state"] = report("controller", t_kill, 2, "bridge_state", "stale")
+
+    try:
+        probe.run(scenario)
+    finally:
+        probe.close()
+        codes = stack.stop()
+    assert codes["controller"] == 0 and codes["trajectory"] == 0, codes
+    n = probe.model.n
+    # after the stall: the path waited for the robot (without the pause it would be 12 mm ahead)
+    err = [float(np.linalg.norm(d[:n])) for s, d in probe.cstate.items() if s > got["stall"]
+           and s < got["stall"] + int(2e9)]
+    print(f"largest tracking error in the 2 s after a 0.3 s controller stall: {1e3 * max(err):.3f} mm; "
+          "reported after a kill: " + ", ".join(f"{k} {v[0] * 1e3:.0f} ms" for k, v in got.items() if k != "stall"))
+    assert max(err) < 2e-3
+    for what in ("pose", "paused", "joint_states", "bridge_state"):
+        assert got[what][0] < 1.0, got
+    ctrl_log = open(stack.logs["controller"], encoding="utf-8").read()
+    assert ctrl_log.count("pose: stale") == 1 and ctrl_log.count("bridge_state: stale") == 1, ctrl_log[-2000:]
+
+
+def _catches_sigterm(pid) -> bool:
+    """Whether the process has a handler for SIGTERM (Python's default has none: ours, installed
+    as a node's first statement, before its imports)."""
+    try:
+        with open(f"/proc/{pid}/status", encoding="ascii") as fh:
+            caught = next(int(line.split()[1], 16) for line in fh if line.startswith("SigCgt:"))
+    except (OSError, StopIteration):
+        return False
+    return bool(caught & (1 << (signal.SIGTERM - 1)))
+
+
+@pytest.mark.parametrize("sig, when", [(signal.SIGTERM, "running"), (signal.SIGINT, "starting")])
+def test_a_signal_to_the_process_group_stops_every_node_with_exit_code_0(sig, when):
+    """What Ctrl-C (SIGINT) or a stop (SIGTERM) of ``ros2 launch`` does: the signal goes to
+    every node of the process group at once, wherever each one is - spinning, or still in
+    its imports and its kernels' compilation.  Every node exits 0, none aborts."""
+    domain = 67 + (sig == signal.SIGTERM)
+    mods = ("hw_bridge.bridge_node", "pose_control.forward_kinematics_node", "pose_control.trajectory_node",
+            "pose_control.controller_node")
+    procs = [start(mods[0], domain, "mode:=realtime", group=0)]
+    procs += [start(m, domain, "mode:=realtime", group=procs[0].pid) for m in mods[1:]]
+    if when == "running":
+        probe = Probe(domain, reliable=False)
+        try:
+            probe.run(probe.wait, lambda: probe.trajectory() and probe.trajectory().state == "running", 120,
+                      "the path running")
+        finally:
+            probe.close()
+    else:
+        t0 = time.monotonic()
+        while not all(_catches_sigterm(p.pid) for p in procs) and time.monotonic() - t0 < 30:
+            time.sleep(0.01)
+        assert all(p.poll() is None for p in procs), "a node ended before the signal"
+    os.killpg(procs[0].pid, sig)
+    codes = []
+    for p in procs:
+        try:
+            codes.append(p.wait(60))
+        except subprocess.TimeoutExpired:
+            codes.append("did not stop")
+    outs = {m: output(p) for m, p in zip(mods, procs)}
+    assert codes == [0, 0, 0, 0], (codes, outs)
+    for m, out in outs.items():
+        assert not any(w in out for w in ("Traceback", "terminate called", "Fatal Python")), (m, out)
