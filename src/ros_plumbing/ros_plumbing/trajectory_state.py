@@ -56,8 +56,10 @@ def encode(s: TrajectoryState, name: str) -> DiagnosticStatus:
 def decode(msg: DiagnosticStatus) -> tuple[TrajectoryState | None, str]:
     """(state, "") or (None, why) for a message that is not a trajectory state."""
     v = {kv.key: kv.value for kv in msg.values}
-    if v.get("state") not in STATES:
-        return None, f"trajectory_state: unknown state {v.get('state')!r}"
+    if "state" not in v:
+        return None, "trajectory_state: malformed (no state)"
+    if v["state"] not in STATES:
+        return None, f"trajectory_state: unknown state {v['state']!r}"
     conv = {"int": int, "float": float, "str": str}
     try:
         return TrajectoryState(**{f.name: conv[f.type](v[f.name]) for f in fields(TrajectoryState)
