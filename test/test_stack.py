@@ -105,8 +105,15 @@ def test_realtime_stack_tracks_like_the_simulation(tmp_path):
     # samples the recorder did not see (a loaded machine drops some) are left out of the RMS;
     # how many is a benchmark figure, here only enough must remain for a meaningful RMS
     assert m["missing_samples"] < 0.5 * m["samples"]
-    assert m["rms_error_mm"] == pytest.approx(ref["rms_error_mm"], rel=0.2)
     assert int(bridge["commands_applied"]) > 0 and bridge["state"] == "enabled"
+    if doc["ros"]["trajectory"]["pauses"]:
+        # the bridge timed out meanwhile (a stalled process): the path paused and rejoined, so
+        # the record is not the experiment's; the report says so, and the path never left the robot
+        assert not m["ok"] and "the loop opened" in m["note"]
+        assert m["max_error_mm"] < 3.0
+        return
+    assert m["ok"]
+    assert m["rms_error_mm"] == pytest.approx(ref["rms_error_mm"], rel=0.2)
 
 
 # ----------------------------------------------------------------------- faults
