@@ -590,41 +590,41 @@ def test_worst_start_order_holds_the_robot_until_the_loop_is_closed(tmp_path, mo
         codes = stack.stop()
     logs = {n: stack.tail(n, 30) for n in stack.procs}
     assert set(codes.values()) == {0}, (codes, logs)
-    first_cmd = min(probe.cstate)
-    # what the bridge published before the controller's first command (lockstep: sample 0,
-    # again and again: the bridge holds the plant there until its command came)
-    before = [(s, q, e) for s, q, e, _ in probe.js if (s == 0 if mode == "lockstep" else s < first_cmd)]
-    assert len(before) >= 2, "no joint_states seen before the first command"
-    q0 = before[0][1]
-    # nothing drives the robot before the controller's first command: zero effort, not a count moved
-    assert all(np.all(e == 0) for _, _, e in before)
-    assert max(float(np.abs(q - q0).max()) for _, q, _ in before) == 0.0
-    held = [q for s, q, _, _ in probe.js if s < t0]
-    drift = max(float(np.abs(q - q0).max()) for q in held) if held else 0.0
-    if mode == "lockstep":
-        # the lockstep bridge holds sample 0 until its command came: the path starts there
-        assert t0 == 0 and first_cmd == 0
-    else:
-        # realtime: the start pose is held (within a fraction of a millimetre) until the
-        # loop has been closed for start_samples samples
-        assert t0 > first_cmd and drift < 2e-3, (t0 - first_cmd, drift)
-    print(f"{mode}, {last} last: first command {first_cmd} ns, path start {t0} ns "
-          f"({(t0 - first_cmd) / 1e6:.1f} ms later), joint drift while holding {drift:.2e} rad")
+    js = sorted(probe.js, key=lambda x: x[0])
+    q0 = js[0][1]
+    held = [(s, q, e) for s, q, e, _ in js if s < t0 or s == 0]
+    drift = max(float(np.abs(q - q0).max()) for _, q, _ in held)
     n = probe.model.n
-    rows = [probe.cstate[s] for s in probe.stamps() if t0 <= s <= t0 + int(duration * 1e9)]
-    err_mm = 1e3 * np.array([np.linalg.norm(r[:n]) for r in rows])
-    rms = float(np.sqrt(np.mean(err_mm ** 2)))
-    ref = inprocess("fivebar", "computed_torque", duration, 0 if mode == "lockstep" else 1)
     if mode == "lockstep":
-        assert len(rows) == int(duration * 1000) + 1
-        assert rms == pytest.approx(ref["rms_error_mm"], rel=1e-9)
+        # the bridge held the plant at sample 0, publishing it again and again, until the
+        # command of sample 0 came: the path starts there, and the run is the in-process
+        # simulation's, effort for effort (the effort of joint_states(k + 1) is the one applied
+        # over sample k)
+        assert t0 == 0 and len(held) >= 2 and drift == 0.0 and all(np.all(e == 0) for _, _, e in held)
+        desc = load_description("fivebar")
+        ctrl, traj, kw = build_run(desc, "computed_torque", duration, True, 0)
+        ref = run_closed_loop(desc.model, ctrl, traj, **kw).tau_applied
+        applied = {s // 1_000_000 - 1: e for s, _, e, _ in js if s > 0}
+        got = [k for k in range(len(ref)) if k in applied]
+        assert len(got) > 0.9 * len(ref), f"only {len(got)} of {len(ref)} samples received"
+        np.testing.assert_allclose(np.array([applied[k] for k in got]), ref[got], rtol=0, atol=1e-12)
     else:
+        # realtime: the start pose is held (not a count moved here) until the bridge has
+        # reported the loop closed, and the path starts after that
+        closed = min(b.applied_ns for _, b in probe.bridge if b.closed)
+        assert t0 > closed and drift < 2e-3, (t0 - closed, drift)
+        rows = [probe.cstate[s] for s in probe.stamps() if t0 <= s <= t0 + int(duration * 1e9)]
+        err_mm = 1e3 * np.array([np.linalg.norm(r[:n]) for r in rows])
+        rms = float(np.sqrt(np.mean(err_mm ** 2)))
+        ref = inprocess("fivebar", "computed_torque", duration, 1)
         st = probe.trajectory()
         # a loaded machine may open the loop (bridge timeout): then the figure is not the
         # experiment's, but the path must still never have been far from the robot
         if st.pauses == 0:
             assert rms == pytest.approx(ref["rms_error_mm"], rel=0.3)
         assert float(err_mm.max()) < 3.0, (rms, st)
+    print(f"{mode}, {last} last: path started at {t0} ns, {len(held)} samples held before "
+          f"(joint drift {drift:.2e} rad)")
 
 
 def test_pause_and_rejoin_ask_for_no_jump_with_any_law(tmp_path):

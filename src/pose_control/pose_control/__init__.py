@@ -3,6 +3,7 @@
 * ``trajectory_node``         - the reference (chi_d, chi_dot_d, chi_ddot_d), one sample ahead
 * ``forward_kinematics_node`` - joint_states -> pose (chi, chi_dot, rho, rho_dot), configuration
 * ``controller_node``         - pose + desired -> effort_command, with any of the seven laws
+* ``replan``                  - the move back onto the path after a pause (ROS-free)
 
 The robot is a parameter; the maths is ``robot_models``, the shared node plumbing
 ``ros_plumbing``.  The bridge (``hw_bridge``) and the bringup (``stack_bringup``) are

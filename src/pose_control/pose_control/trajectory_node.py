@@ -19,7 +19,8 @@ handshake" and "When the loop opens"), following ``bridge_state``:
   (``t0``), so its first reference is the one the bridge applies first;
 * ``running``   the path at t - t_0 (the same references in realtime and lockstep);
 * ``paused``    when the bridge stops applying the commands (timeout, e-stop, fault,
-  disabled, a new enable, or its state stale for ``input_timeout``): the path clock
+  disabled, a new enable, its state stale for ``input_timeout``, or a gap of more than
+  that, or a step back, in the stamps of ``joint_states``: a new bridge): the path clock
   stands, and the reference follows the measured pose and velocity (zero
   acceleration), so that whatever the controller computes is what its law gives at the
   state the robot is in (zero error);
@@ -176,10 +177,14 @@ class TrajectoryNode(Node):
                 if s in self.sent:
                     self._send(s, self.sent[s])
             return
+        if self.last_stamp is not None and self.phase in (RUNNING, REJOINING):
+            if stamp < self.last_stamp:
+                self._pause(stamp, "joint_states went back in time (a new bridge)")
+            elif stamp - self.last_stamp > self.input_timeout * 1e9:
+                # the robot was not followed meanwhile (the bridge stopped, or a new one)
+                self._pause(stamp, f"no joint_states for {(stamp - self.last_stamp) / 1e6:.0f} ms")
         if self.last_stamp is not None and stamp < self.last_stamp:
             self.sent.clear()
-            if self.phase in (RUNNING, REJOINING):
-                self._pause(stamp, "joint_states went back in time (a new bridge)")
         self.last_stamp = stamp
         self.pending = None
         self._step(stamp, q, qd)

@@ -10,6 +10,10 @@
 * ``cdr``         - reading and writing the 1 kHz messages as CDR bytes
 * ``rt``          - SCHED_FIFO scheduling of threads and processes (ROS-free)
 * ``bridge_state``- the layout of the bridge's ``bridge_state`` topic (encode / decode)
+* ``trajectory_state`` - the layout of the trajectory's ``trajectory_state`` topic
+* ``inputs``      - how old each input of a node is (stale inputs, logged once), and
+                    whether the bridge applies the commands of a sample (``BridgeLink``)
+* ``stop_signals``- SIGINT/SIGTERM as a stop request, installed before a node's imports
 
 Depends only on rclpy, the message packages and ``robot_models``.
 """
