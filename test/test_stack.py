@@ -116,8 +116,15 @@ def test_realtime_stack_tracks_like_the_simulation(tmp_path):
     # samples the recorder did not see (a loaded machine drops some) are left out of the RMS;
     # how many is a benchmark figure, here only enough must remain for a meaningful RMS
     assert m["missing_samples"] < 0.5 * m["samples"]
-    assert m["rms_error_mm"] == pytest.approx(ref["rms_error_mm"], rel=0.2)
     assert int(bridge["commands_applied"]) > 0 and bridge["state"] == "enabled"
+    if doc["ros"]["trajectory"]["pauses"]:
+        # the bridge timed out meanwhile (a stalled process): the path paused and rejoined, so
+        # the record is not the experiment's; the report says so, and the path never left the robot
+        assert not m["ok"] and "the loop opened" in m["note"]
+        assert m["max_error_mm"] < 3.0
+        return
+    assert m["ok"]
+    assert m["rms_error_mm"] == pytest.approx(ref["rms_error_mm"], rel=0.2)
 
 
 # ----------------------------------------------------------------------- faults
@@ -235,14 +242,16 @@ def _no_process_outlives_its_test():
             p.wait()
 
 
-def start(module, domain, *params, pipe=False):
+def start(module, domain, *params, pipe=False, group=None):
     """The node as a process; its output goes to a file (an undrained pipe would block it)
-    unless ``pipe`` (the caller then reads it with communicate())."""
+    unless ``pipe`` (the caller then reads it with communicate()).  ``group``: the
+    process group to join (0: a new one, with the process's pid as its id)."""
     cmd = [sys.executable, "-m", module, "--ros-args", "-r", "__ns:=/fivebar", "-p", "robot:=fivebar"]
     for p in params:
         cmd += ["-p", p]
     out = subprocess.PIPE if pipe else tempfile.TemporaryFile()
-    proc = subprocess.Popen(cmd, env=env(domain), stdout=out, stderr=subprocess.STDOUT, text=pipe)
+    proc = subprocess.Popen(cmd, env=env(domain), stdout=out, stderr=subprocess.STDOUT, text=pipe,
+                            **({} if group is None else {"process_group": group}))
     proc.log = None if pipe else out
     _STARTED.append(proc)
     return proc
@@ -394,3 +403,451 @@ def test_out_of_workspace_trajectory_stops_the_node_and_no_command_is_sent(tmp_p
     assert len(w.efforts) > 1000                  # the bridge ran the whole time ...
     assert w.commands == []                       # ... and no command was ever sent
     assert all(np.all(e == 0) for _, e in w.efforts)
+
+
+# ------------------------------------------- the loop opens: start-up, pauses, signals
+class Probe:
+    """The test's own node in the stack's domain: records every sample of joint_states,
+    pose and controller_state it receives, the trajectory's and the bridge's states and
+    /diagnostics, and calls the bridge's services.  Its executor spins in the main thread
+    (:meth:`run`), the scenario in a worker thread."""
+
+    def __init__(self, domain, reliable, robot="fivebar"):
+        import rclpy
+        from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+        from rclpy.node import Node
+        from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+        from sensor_msgs.msg import JointState
+        from std_msgs.msg import Float64MultiArray
+        from std_srvs.srv import Trigger
+
+        from ros_plumbing import bridge_state, trajectory_state
+        from ros_plumbing.cdr import JointStateReader, parse_float64_multiarray
+        from ros_plumbing.node_main import make_executor
+
+        self.rclpy = rclpy
+        rclpy.init(domain_id=domain)
+        self.node = Node("probe", namespace=f"/{robot}")
+        self.model = load_description(robot).model
+        self.lock = threading.Lock()
+        self.js = []            # (stamp, q, effort, arrival: monotonic s)
+        self.cstate = {}        # stamp -> controller_state words after the stamp
+        self.pose = {}          # stamp -> pose payload
+        self.traj = []          # (monotonic s, TrajectoryState)
+        self.bridge = []        # (monotonic s, BridgeState)
+        self.diag = []          # (header stamp ns, status name, level, message)
+        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20000, reliability=ReliabilityPolicy.RELIABLE
+                         if reliable else ReliabilityPolicy.BEST_EFFORT)
+        reader = JointStateReader(self.model.joint_names)
+
+        def words(raw):
+            data = parse_float64_multiarray(raw)[1]
+            return int(data[0]) * 1_000_000_000 + int(data[1]), np.array(data[2:])
+
+        def on_js(raw):
+            stamp, q, _, effort = reader.read(raw)
+            self._add(self.js, (stamp, q.copy(), effort.copy(), time.monotonic()))
+
+        def on_cstate(raw):
+            stamp, d = words(raw)
+            with self.lock:
+                self.cstate[stamp] = d
+
+        def on_pose(raw):
+            stamp, d = words(raw)
+            with self.lock:
+                self.pose[stamp] = d
+
+        def on_diag(msg):
+            stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            for st in msg.status:
+                level = st.level[0] if isinstance(st.level, bytes) else int(st.level)
+                self._add(self.diag, (stamp, st.name, level, st.message))
+
+        self.node.create_subscription(JointState, "joint_states", on_js, qos, raw=True)
+        self.node.create_subscription(Float64MultiArray, "controller_state", on_cstate, qos, raw=True)
+        self.node.create_subscription(Float64MultiArray, "pose", on_pose, qos, raw=True)
+        self.node.create_subscription(DiagnosticStatus, trajectory_state.TOPIC, lambda m: self._add(
+            self.traj, (time.monotonic(), trajectory_state.decode(m)[0])), bridge_state.qos())
+        self.node.create_subscription(DiagnosticStatus, bridge_state.TOPIC, lambda m: self._add(
+            self.bridge, (time.monotonic(), bridge_state.decode(m)[0])), bridge_state.qos())
+        self.node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 100)
+        self.Trigger = Trigger
+        self.clients = {s: self.node.create_client(Trigger, s) for s in ("enable", "estop")}
+        self.executor = make_executor()
+        self.executor.add_node(self.node)
+
+    def _add(self, lst, item):
+        with self.lock:
+            lst.append(item)
+
+    def run(self, scenario, *args):
+        """scenario(*args) in a worker thread while this executor spins; re-raises its error."""
+        from rclpy.task import Future
+        done, result = Future(), {}
+
+        def worker():
+            try:
+                result["value"] = scenario(*args)
+            except BaseException as exc:      # reported in the main thread
+                result["error"] = exc
+            finally:
+                done.set_result(True)
+
+        threading.Thread(target=worker, daemon=True).start()
+        while not done.done():
+            self.executor.spin_until_future_complete(done, timeout_sec=0.1)
+        if "error" in result:
+            raise result["error"]
+        return result.get("value")
+
+    def close(self):
+        self.node.destroy_node()
+        self.rclpy.try_shutdown()
+
+    def call(self, service, timeout=10.0):
+        """A Trigger service of the bridge; its success flag (None: no answer)."""
+        return wait_for(self.clients[service].call_async(self.Trigger.Request()), timeout)
+
+    def wait(self, condition, timeout, what):
+        """Poll ``condition()`` (under the lock) until true; its value, or AssertionError."""
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < timeout:
+            with self.lock:
+                v = condition()
+            if v:
+                return v
+            time.sleep(0.02)
+        raise AssertionError(f"{what}: not within {timeout} s")
+
+    def trajectory(self):
+        return self.traj[-1][1] if self.traj else None
+
+    def stamps(self):
+        """Stamps of the controller_state samples received, in order."""
+        with self.lock:
+            return sorted(self.cstate)
+
+
+def start_stack(tmp_path, domain, mode, names, controller="computed_torque", duration=2.0, params=None):
+    """The nodes ``names`` as processes of a bringup Stack (``stack.start(name)`` adds one)."""
+    from stack_bringup.bringup import Stack
+
+    p = {"controller": [f"controller:={controller}"], "trajectory": [f"trajectory.duration:={duration}"]}
+    for k, v in (params or {}).items():
+        p.setdefault(k, []).extend(v)
+    stack = Stack("fivebar", mode, p, env(domain), str(tmp_path))
+    for name in names:
+        stack.start(name)
+    _STARTED.extend(stack.procs.values())
+    return stack
+
+
+def wait_until_up(probe, stack, names, timeout=120):
+    """Until each node in ``names`` is seen (its first message or diagnostics)."""
+    seen = {"bridge": lambda: probe.js, "trajectory": lambda: probe.traj,
+            "forward_kinematics": lambda: any(d[1] == "fivebar/forward_kinematics" for d in probe.diag),
+            "controller": lambda: any(d[1] == "fivebar/controller" for d in probe.diag)}
+    for name in names:
+        probe.wait(lambda: seen[name]() or stack.dead(), timeout, f"{name} up")
+        assert not stack.dead(), {n: stack.tail(n) for n in stack.dead()}
+
+
+def inprocess_trajectory(duration, **over):
+    from robot_models.trajectories import make_trajectory, with_duration
+    desc = load_description("fivebar")
+    return with_duration(make_trajectory(dict(desc.trajectory, **over), desc.model.n), duration)
+
+
+_LAWS = {}
+
+
+def law_at(name, pose_payload, internal, ref_chi, ref_chi_dot):
+    """What the law gives at a measured state (FK's pose payload) for a reference, with
+    the given internal state (integral / estimate; None: its initial one), as the
+    controller node computes it."""
+    from robot_models.controllers import Reference, make_controller
+
+    c = _LAWS.get(name)
+    if c is None:
+        desc = _LAWS.setdefault("", load_description("fivebar"))
+        c = _LAWS[name] = make_controller(name, desc.model, desc.gains_for(name), desc.chain.effort_limit)
+    m = c.model
+    n, mm = m.n, m.m
+    c.reset()
+    if internal is not None and name == "pid":
+        c.z[:] = internal
+    elif internal is not None and name == "adaptive":
+        c.theta[:] = internal
+    st = m.state_at(pose_payload[2 * n:2 * n + mm], pose_payload[2 * n + mm:2 * n + mm + n], chi=pose_payload[:n])
+    return c.compute(st, Reference(ref_chi, ref_chi_dot, np.zeros(n)), 1e-3).tau
+
+
+@pytest.mark.parametrize("mode, last", [("lockstep", "controller"), ("lockstep", "forward_kinematics"),
+                                        ("realtime", "controller")])
+def test_worst_start_order_holds_the_robot_until_the_loop_is_closed(tmp_path, mode, last):
+    """One node started 2 s after the three others are up (and then its own start-up:
+    imports, kernels; 5 s and more in all): nothing moves the robot until the bridge applies the controller's
+    commands, the path starts at a sample whose command is applied, and the run then
+    tracks normally - in lockstep exactly the in-process simulation."""
+    domain = 60 + ["controller", "forward_kinematics"].index(last) + (2 if mode == "realtime" else 0)
+    duration = 1.0
+    others = [n for n in ("bridge", "trajectory", "forward_kinematics", "controller") if n != last]
+    probe = Probe(domain, reliable=mode == "lockstep")
+    stack = start_stack(tmp_path, domain, mode, others, duration=duration)
+
+    def scenario():
+        wait_until_up(probe, stack, others)
+        time.sleep(2.0)                   # the others have waited, and wait on for its start-up
+        stack.start(last)
+        _STARTED.append(stack.procs[last])
+        st = probe.wait(lambda: probe.trajectory() if probe.trajectory() and probe.trajectory().started
+                        else None, 120, "the trajectory starting")
+        t0 = st.t0_ns
+        probe.wait(lambda: probe.cstate and max(probe.cstate) >= t0 + int(duration * 1e9), 120,
+                   "the run completing")
+        return t0
+
+    try:
+        t0 = probe.run(scenario)
+    finally:
+        probe.close()
+        codes = stack.stop()
+    logs = {n: stack.tail(n, 30) for n in stack.procs}
+    assert set(codes.values()) == {0}, (codes, logs)
+    js = sorted(probe.js, key=lambda x: x[0])
+    q0 = js[0][1]
+    held = [(s, q, e) for s, q, e, _ in js if s < t0 or s == 0]
+    drift = max(float(np.abs(q - q0).max()) for _, q, _ in held)
+    n = probe.model.n
+    if mode == "lockstep":
+        # the bridge held the plant at sample 0, publishing it again and again, until the
+        # command of sample 0 came: the path starts there, and the run is the in-process
+        # simulation's, effort for effort (the effort of joint_states(k + 1) is the one applied
+        # over sample k)
+        assert t0 == 0 and len(held) >= 2 and drift == 0.0 and all(np.all(e == 0) for _, _, e in held)
+        desc = load_description("fivebar")
+        ctrl, traj, kw = build_run(desc, "computed_torque", duration, True, 0)
+        ref = run_closed_loop(desc.model, ctrl, traj, **kw).tau_applied
+        applied = {s // 1_000_000 - 1: e for s, _, e, _ in js if s > 0}
+        got = [k for k in range(len(ref)) if k in applied]
+        assert len(got) > 0.9 * len(ref), f"only {len(got)} of {len(ref)} samples received"
+        np.testing.assert_allclose(np.array([applied[k] for k in got]), ref[got], rtol=0, atol=1e-12)
+    else:
+        # realtime: the start pose is held (not a count moved here) until the bridge has
+        # reported the loop closed, and the path starts after that
+        closed = min(b.applied_ns for _, b in probe.bridge if b.closed)
+        assert t0 > closed and drift < 2e-3, (t0 - closed, drift)
+        rows = [probe.cstate[s] for s in probe.stamps() if t0 <= s <= t0 + int(duration * 1e9)]
+        err_mm = 1e3 * np.array([np.linalg.norm(r[:n]) for r in rows])
+        rms = float(np.sqrt(np.mean(err_mm ** 2)))
+        ref = inprocess("fivebar", "computed_torque", duration, 1)
+        st = probe.trajectory()
+        # a loaded machine may open the loop (bridge timeout): then the figure is not the
+        # experiment's, but the path must still never have been far from the robot
+        if st.pauses == 0:
+            assert rms == pytest.approx(ref["rms_error_mm"], rel=0.3)
+        assert float(err_mm.max()) < 3.0, (rms, st)
+    print(f"{mode}, {last} last: path started at {t0} ns, {len(held)} samples held before "
+          f"(joint drift {drift:.2e} rad)")
+
+
+def test_pause_and_rejoin_ask_for_no_jump_with_any_law(tmp_path):
+    """Lockstep, one bridge, FK and trajectory; the seven laws in turn, each in a fresh
+    controller process.  Each law resumes twice: when it replaces the previous one (the
+    bridge timed out meanwhile) and after an e-stop and enable.  The first efforts after a
+    resume are what the law gives at the measured state with a zero-error reference (the
+    trajectory paused and rejoins from where the robot is); PID's integral and the
+    adaptive estimate stand still while the bridge is e-stopped."""
+    from robot_models.controllers import CONTROLLER_ORDER
+
+    domain, n, ms = 64, 2, 1_000_000
+    probe = Probe(domain, reliable=True)
+    stack = start_stack(tmp_path, domain, "lockstep", ["bridge", "forward_kinematics", "trajectory"],
+                        duration=60.0, params={"bridge": ["lockstep_timeout:=0.2"],
+                                               "trajectory": ["trajectory.kappa:=100.0"]})
+    found = {}
+
+    def newest():
+        return max(probe.cstate) if probe.cstate else -1
+
+    def first_bridge_state(after, cond):
+        return next((b for _, b in probe.bridge[after:] if cond(b)), None)
+
+    last_of_previous = [-1]       # the newest sample the previous law computed
+
+    def one_law(law):
+        stack.params["controller"] = [f"controller:={law}"]
+        before = last_of_previous[0]
+        stack.start("controller")
+        _STARTED.append(stack.procs["controller"])
+        # the first law at speed on the path, the others during their rejoin
+        probe.wait(lambda: newest() > before + 100 * ms and probe.trajectory().state in ("running", "rejoining")
+                   and (before >= 0 or probe.trajectory().path_time > 0.4), 120, f"{law} driving")
+        ev = {"swap": min(s for s in probe.stamps() if s > before) if before >= 0 else None}
+        mark = len(probe.bridge)
+        assert probe.call("estop")
+        estop = probe.wait(lambda: first_bridge_state(mark, lambda b: b.state == "estop"), 10, "estop state")
+        paused = probe.wait(lambda: next((t for _, t in probe.traj[::-1] if t.state == "paused"), None), 30,
+                            f"{law}: paused on e-stop")
+        probe.wait(lambda: newest() > estop.sample * ms + 150 * ms, 30, f"{law}: samples during the e-stop")
+        mark = len(probe.bridge)
+        assert probe.call("enable")
+        en = probe.wait(lambda: first_bridge_state(mark, lambda b: b.epoch > estop.epoch), 10, "enabled")
+        probe.wait(lambda: probe.trajectory().state == "rejoining" and newest() > en.accept_from_ns + 50 * ms,
+                   60, f"{law}: rejoining after enable")
+        ev.update(estop=estop.sample * ms, enable=en.accept_from_ns, paused_at=paused.path_time)
+        proc = stack.procs["controller"]
+        proc.send_signal(signal.SIGINT)
+        ev["exit"] = proc.wait(20)
+        time.sleep(0.3)               # its last messages through this executor
+        last_of_previous[0] = newest()
+        found[law] = ev
+
+    try:
+        probe.run(wait_until_up, probe, stack, ["bridge", "trajectory"])
+        for law in CONTROLLER_ORDER:
+            probe.run(one_law, law)
+    finally:
+        probe.close()
+        codes = stack.stop()
+    assert set(codes.values()) == {0}, codes
+    cs, pose = probe.cstate, probe.pose
+    traj = inprocess_trajectory(60.0, kappa=100.0)
+    report, jumps = [], []
+    for law, ev in found.items():
+        assert ev["exit"] == 0, (law, ev)
+        for what in ("swap", "enable"):
+            k0 = ev[what]
+            if k0 is None:
+                continue
+            worst = 0.0
+            for s in range(k0, k0 + 20 * ms, ms):
+                # the internal state the law started this step with (a new process: its initial one)
+                internal = None if (what == "swap" and s == k0) else cs[s - ms][5 * n:]
+                internal = internal if internal is not None and internal.size else None
+                p = pose[s]
+                expected = law_at(law, p, internal, p[:n], p[n:2 * n])
+                worst = max(worst, float(np.abs(cs[s][2 * n:3 * n] - expected).max()))
+                if what == "enable":
+                    # had the path clock run on through the e-stop, as it did before
+                    chi, chi_dot, _ = traj.sample(ev["paused_at"] + (s - ev["estop"]) * 1e-9)
+                    jumps.append(float(np.abs(law_at(law, p, internal, chi, chi_dot)).max()))
+            report.append((law, what, worst))
+        if law in ("pid", "adaptive"):
+            frozen = [cs[s][5 * n:] for s in sorted(cs) if ev["estop"] + 50 * ms <= s < ev["enable"]]
+            assert len(frozen) > 50 and all(np.array_equal(f, frozen[0]) for f in frozen), law
+    print("largest |effort - law at the measured state, zero-error reference| over the first 20 samples "
+          f"after each resume [N*m]: {[(a, b, round(c, 4)) for a, b, c in report]}; without the pause, "
+          f"at least {min(jumps):.3f}")
+    # 10 % of the actuators' 1 N*m: the lag of the follow reference behind a coasting robot
+    # (one sample, filtered velocity); the path clock running on through the e-stop would ask more
+    assert all(c < 0.1 for _, _, c in report), report
+    assert min(jumps) > 0.1
+
+
+def test_a_stalled_or_killed_node_is_reported_and_the_path_waits(tmp_path):
+    """Realtime.  The controller stalls for 0.3 s (SIGSTOP, what a VM pause does): the
+    bridge times out, the trajectory pauses and rejoins from the measured pose, so the
+    tracking error stays small.  Then the forward-kinematics node is killed: within a
+    second the controller reports its pose input as ERROR and the trajectory is paused;
+    then the bridge is killed: the trajectory and the controller report joint_states /
+    bridge_state.  Each says it once in its log; both exit 0 on SIGINT."""
+    domain = 66
+    probe = Probe(domain, reliable=False)
+    stack = start_stack(tmp_path, domain, "realtime", ["bridge", "forward_kinematics", "trajectory", "controller"],
+                        duration=30.0)
+    got = {}
+
+    def report(name, after_ns, level, *words):
+        """The first /diagnostics status of ``name`` stamped after ``after_ns`` at ``level`` or
+        worse naming all ``words``; (its delay after after_ns in s, message)."""
+        def find():
+            for stamp, nm, lv, msg in probe.diag:
+                if nm == f"fivebar/{name}" and stamp > after_ns and lv >= level and all(w in msg for w in words):
+                    return (stamp - after_ns) * 1e-9, msg
+        return probe.wait(find, 10, f"{name} reporting {words}")
+
+    def scenario():
+        probe.wait(lambda: probe.trajectory() and probe.trajectory().state == "running"
+                   and probe.trajectory().path_time > 1.0, 120, "running at speed")
+        ctrl = stack.procs["controller"]
+        os.kill(ctrl.pid, signal.SIGSTOP)
+        t_stop = time.time_ns()
+        time.sleep(0.3)
+        os.kill(ctrl.pid, signal.SIGCONT)
+        probe.wait(lambda: probe.trajectory().pauses >= 1 and probe.trajectory().state == "running", 30,
+                   "rejoined after the stall")
+        got["stall"] = t_stop
+        t_kill = time.time_ns()
+        stack.procs["forward_kinematics"].kill()
+        got["pose"] = report("controller", t_kill, 2, "pose", "stale")
+        got["paused"] = report("trajectory", t_kill, 1, "paused", "timeout")
+        t_kill = time.time_ns()
+        stack.procs["bridge"].kill()
+        got["joint_states"] = report("trajectory", t_kill, 2, "joint_states", "stale")
+        got["bridge_state"] = report("controller", t_kill, 2, "bridge_state", "stale")
+
+    try:
+        probe.run(scenario)
+    finally:
+        probe.close()
+        codes = stack.stop()
+    assert codes["controller"] == 0 and codes["trajectory"] == 0, codes
+    n = probe.model.n
+    # after the stall: the path waited for the robot (without the pause it would be 12 mm ahead)
+    err = [float(np.linalg.norm(d[:n])) for s, d in probe.cstate.items() if s > got["stall"]
+           and s < got["stall"] + int(2e9)]
+    print(f"largest tracking error in the 2 s after a 0.3 s controller stall: {1e3 * max(err):.3f} mm; "
+          "reported after a kill: " + ", ".join(f"{k} {v[0] * 1e3:.0f} ms" for k, v in got.items() if k != "stall"))
+    assert max(err) < 2e-3
+    for what in ("pose", "paused", "joint_states", "bridge_state"):
+        assert got[what][0] < 1.0, got
+    ctrl_log = open(stack.logs["controller"], encoding="utf-8").read()
+    assert ctrl_log.count("pose: stale") == 1 and ctrl_log.count("bridge_state: stale") == 1, ctrl_log[-2000:]
+
+
+def _catches_sigterm(pid) -> bool:
+    """Whether the process has a handler for SIGTERM (Python's default has none: ours, installed
+    as a node's first statement, before its imports)."""
+    try:
+        with open(f"/proc/{pid}/status", encoding="ascii") as fh:
+            caught = next(int(line.split()[1], 16) for line in fh if line.startswith("SigCgt:"))
+    except (OSError, StopIteration):
+        return False
+    return bool(caught & (1 << (signal.SIGTERM - 1)))
+
+
+@pytest.mark.parametrize("sig, when", [(signal.SIGTERM, "running"), (signal.SIGINT, "starting")])
+def test_a_signal_to_the_process_group_stops_every_node_with_exit_code_0(sig, when):
+    """What Ctrl-C (SIGINT) or a stop (SIGTERM) of ``ros2 launch`` does: the signal goes to
+    every node of the process group at once, wherever each one is - spinning, or still in
+    its imports and its kernels' compilation.  Every node exits 0, none aborts."""
+    domain = 67 + (sig == signal.SIGTERM)
+    mods = ("hw_bridge.bridge_node", "pose_control.forward_kinematics_node", "pose_control.trajectory_node",
+            "pose_control.controller_node")
+    procs = [start(mods[0], domain, "mode:=realtime", group=0)]
+    procs += [start(m, domain, "mode:=realtime", group=procs[0].pid) for m in mods[1:]]
+    if when == "running":
+        probe = Probe(domain, reliable=False)
+        try:
+            probe.run(probe.wait, lambda: probe.trajectory() and probe.trajectory().state == "running", 120,
+                      "the path running")
+        finally:
+            probe.close()
+    else:
+        t0 = time.monotonic()
+        while not all(_catches_sigterm(p.pid) for p in procs) and time.monotonic() - t0 < 30:
+            time.sleep(0.01)
+        assert all(p.poll() is None for p in procs), "a node ended before the signal"
+    os.killpg(procs[0].pid, sig)
+    codes = []
+    for p in procs:
+        try:
+            codes.append(p.wait(60))
+        except subprocess.TimeoutExpired:
+            codes.append("did not stop")
+    outs = {m: output(p) for m, p in zip(mods, procs)}
+    assert codes == [0, 0, 0, 0], (codes, outs)
+    for m, out in outs.items():
+        assert not any(w in out for w in ("Traceback", "terminate called", "Fatal Python")), (m, out)
