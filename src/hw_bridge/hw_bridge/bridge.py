@@ -37,6 +37,7 @@ import numpy as np
 
 from robot_models.signal_chain import SignalChain, filter_alpha
 from ros_plumbing.rt import name_thread, reduce_timer_slack, set_realtime_priority
+from ros_plumbing.stalls import StallTracker
 from ros_plumbing.stats import RollingStats
 
 from . import protocol as P
@@ -274,6 +275,7 @@ class BridgeCore:
         self.cpu_stats = RollingStats(w)
         self.late_stats = RollingStats(w)         # realtime: tick start - its absolute deadline
         self.age_stats = RollingStats(w)
+        self.stalls = StallTracker()              # realtime: gaps >= 20 ms and their causes
         self.c = {k: 0 for k in (
             "samples", "feedback_missing", "feedback_late", "stale_feedback", "missed_deadlines", "skipped_samples",
             "commands_received", "commands_applied", "commands_rejected", "commands_saturated",
@@ -479,7 +481,7 @@ class BridgeCore:
                    "counters": dict(self.c), "rejected": dict(self.rejected),
                    "loop_period_us": self.period_stats.summary(), "loop_work_us": self.work_stats.summary(),
                    "loop_cpu_us": self.cpu_stats.summary(), "tick_lateness_us": self.late_stats.summary(),
-                   "command_age_us": self.age_stats.summary(),
+                   "command_age_us": self.age_stats.summary(), "stalls": self.stalls.summary(),
                    "last_command_age_ms": (None if self._last_cmd_mono is None
                                            else (self._clock() - self._last_cmd_mono) / 1e6),
                    "can": dict(self.transport.counters(), bus_load=self.transport.busy_time / elapsed,
@@ -876,6 +878,7 @@ class BridgeCore:
                 break
             start = self._clock()
             cpu0 = time.thread_time_ns()
+            self.stalls.tick(None, cpu0)
             late = start - deadline
             self.late_stats.add(late / 1e3)
             if late > dt // 2:

@@ -48,6 +48,7 @@ from ros_plumbing.messages import STAMP_WORDS, Rejection, check_stamp, check_wor
 from ros_plumbing.node_main import NodeConfigError, run, stream_qos
 from ros_plumbing.parameters import declare
 from ros_plumbing.rt import raise_other_threads
+from ros_plumbing.stalls import flat as stall_values
 from .bridge import FAULT, ESTOP, TIMEOUT, BridgeConfig, BridgeConfigError, BridgeCore
 from .device import DEFAULT_PEAK_TIME, DEFAULT_WATCHDOG, device_from_description
 from .simlink import SimLink
@@ -509,7 +510,7 @@ def diagnostic_values(snap: dict) -> list[tuple[str, str]]:
         if k in dev:
             out.append((f"device_{k}", str(dev[k])))
     out.append(("device_last_error", dev.get("last_error", "")))
-    return out
+    return out + stall_values(snap["stalls"])
 
 
 def main(args=None, default_robot: str = "fivebar") -> int:
