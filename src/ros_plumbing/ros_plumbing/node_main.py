@@ -7,11 +7,26 @@ executor that closes a 4-hop loop inside 1 ms here: docs/PERFORMANCE.md, "Execut
 it, and turns SIGINT/SIGTERM into a clean stop: the node's ``on_shutdown()`` runs
 (the bridge sends zero output there), the node is destroyed, rclpy shut down, and
 the process exits 0.
+
+The end of start-up (the node built, its executor made) is marked: ``gc.freeze()``
+moves every object that exists then (modules, the node, numba's dispatchers: ~140 000
+in a node) out of the collector's reach, so that a full collection later scans only
+what the run itself made (measured: ~37 ms before, ~0 ms after, in a process that
+imported the stack); numba compilations from there on are counted as mid-run
+(:mod:`ros_plumbing.stalls`: a kernel compiled on its first call stops the node for as
+long as that takes). At exit the process prints one line on stderr,
+``process-stats: {json}`` (:data:`PROCESS_STATS`): its start-up time, the compilations
+before and after the end of start-up and the garbage collections per generation with
+the longest; the bringup puts these lines in its report.
 """
 from __future__ import annotations
 
+import gc
+import json
+import os
 import signal
 import sys
+import time
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -21,6 +36,12 @@ try:  # present in Jazzy's rclpy
     from rclpy.experimental import EventsExecutor
 except ImportError:  # pragma: no cover
     EventsExecutor = None
+
+
+from . import stalls
+
+#: prefix of the one line each node process prints on stderr at exit (module docstring)
+PROCESS_STATS = "process-stats: "
 
 
 class NodeConfigError(ValueError):
@@ -57,12 +78,37 @@ def make_executor():
     return SingleThreadedExecutor()  # pragma: no cover
 
 
+def end_of_start_up(node=None) -> float:
+    """Freeze the objects of start-up out of the garbage collector's reach and count
+    numba compilations from now on as mid-run; returns the process's age (s).
+
+    ``ROS_PLUMBING_GC_FREEZE=0`` in the environment leaves the collector as Python has it
+    (only to measure what the freeze buys: docs/PERFORMANCE.md)."""
+    if os.environ.get("ROS_PLUMBING_GC_FREEZE", "1") != "0":
+        gc.freeze()
+    stalls.activity().mark_started()
+    age = stalls.process_age_s()
+    if node is not None:
+        node.get_logger().info(f"started in {age:.1f} s ({gc.get_freeze_count()} objects frozen, "
+                               f"{stalls.activity().compiles} kernels compiled)")
+    return age
+
+
+def process_stats(name: str, start_up_s: float | None) -> str:
+    """The ``process-stats:`` line (module docstring)."""
+    doc = {"node": name, "start_up_s": None if start_up_s is None else round(start_up_s, 2),
+           "run_s": round(stalls.process_age_s() - (start_up_s or 0.0), 1), **stalls.activity().summary()}
+    return PROCESS_STATS + json.dumps(doc)
+
+
 def run(node_factory, args=None) -> int:
     """Build, spin and cleanly stop one node; returns the process exit code."""
+    stalls.activity()                   # garbage collections and compilations from here on
     rclpy.init(args=args)
     node = None
     stop = rclpy.task.Future()
     exit_code = 0
+    start_up_s = None
 
     def _on_signal(signum, frame):
         if not stop.done():
@@ -76,6 +122,7 @@ def run(node_factory, args=None) -> int:
         executor.add_node(node)
         # a node may end the run itself (e.g. a fixed duration) by completing this future
         node.stop_future = stop
+        start_up_s = end_of_start_up(node)
         # Spin in slices: while the main thread is inside the C++ EventsExecutor, Python
         # signal handlers do not run (measured: SIGINT is never seen), so return to the
         # interpreter every 0.1 s to let _on_signal complete the future.
@@ -87,7 +134,9 @@ def run(node_factory, args=None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        name = "node"
         if node is not None:
+            name = node.get_name()
             try:
                 on_shutdown = getattr(node, "on_shutdown", None)
                 if on_shutdown is not None:
@@ -97,6 +146,7 @@ def run(node_factory, args=None) -> int:
         for s, h in previous.items():
             signal.signal(s, h)
         rclpy.try_shutdown()
+        print(process_stats(name, start_up_s), file=sys.stderr, flush=True)
     if exit_code == 0 and isinstance(stop.result() if stop.done() else None, str):
         # a node that completed the future with a message ended in error
         print(stop.result(), file=sys.stderr)
