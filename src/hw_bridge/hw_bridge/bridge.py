@@ -474,14 +474,16 @@ class BridgeCore:
         return self._stamp(k)
 
     def snapshot(self) -> dict:
-        """Counters and statistics for diagnostics (a consistent copy)."""
+        """Counters (a consistent copy) and statistics for diagnostics.  The percentiles are
+        computed outside the lock: under it they held the loop for 10-22 ms at 2 Hz on a
+        busy machine (each a command timeout)."""
+        stats = {"loop_period_us": self.period_stats.summary(), "loop_work_us": self.work_stats.summary(),
+                 "loop_cpu_us": self.cpu_stats.summary(), "tick_lateness_us": self.late_stats.summary(),
+                 "command_age_us": self.age_stats.summary(), "stalls": self.stalls.summary()}
         with self._lock:
             elapsed = max(1e-9, time.monotonic() - self.transport.opened_at)
             out = {"state": self.state_name, "reason": self.reason, "sample": self._k,
-                   "counters": dict(self.c), "rejected": dict(self.rejected),
-                   "loop_period_us": self.period_stats.summary(), "loop_work_us": self.work_stats.summary(),
-                   "loop_cpu_us": self.cpu_stats.summary(), "tick_lateness_us": self.late_stats.summary(),
-                   "command_age_us": self.age_stats.summary(), "stalls": self.stalls.summary(),
+                   "counters": dict(self.c), "rejected": dict(self.rejected), **stats,
                    "last_command_age_ms": (None if self._last_cmd_mono is None
                                            else (self._clock() - self._last_cmd_mono) / 1e6),
                    "can": dict(self.transport.counters(), bus_load=self.transport.busy_time / elapsed,
