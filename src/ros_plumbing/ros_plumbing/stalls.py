@@ -244,8 +244,12 @@ def verdict(stall: dict) -> str:
     if stall.get("loop_cpu_ms", 0) >= 0.5 * gap:
         return f"the loop itself ran {stall['loop_cpu_ms']} ms" + (
             f" in {stall['loop_stack']}" if stall.get("loop_stack") else "")
-    if stall.get("threads"):
-        return "other threads held the GIL: " + "; ".join(stall["threads"][:2])
+    others = "; ".join(stall.get("threads", [])[:2])
+    if stall.get("loop_stack"):
+        # sampled while late but hardly running: waiting for a lock, the GIL, a wake-up
+        return f"the loop waited in {stall['loop_stack']}" + (f" while {others}" if others else "")
+    if others:
+        return "other threads ran: " + others
     if stall.get("process_cpu_ms", 0) >= 0.5 * gap:
         after = stall.get("threads_after") or []
         return f"the process ran {stall['process_cpu_ms']} ms elsewhere (GIL held in C code)" + (
