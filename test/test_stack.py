@@ -32,15 +32,16 @@ def env(domain):
 
 
 def bringup(tmp_path, domain, robot="fivebar", controller="computed_torque", mode="lockstep", duration=1.0,
-            extra=()):
+            extra=(), args=()):
     out = tmp_path / f"{robot}-{controller}-{mode}"
     cmd = [sys.executable, "-m", "stack_bringup.bringup", "--robot", robot, "--controller", controller,
-           "--mode", mode, "--duration", str(duration), "--out", str(out), "--no-plots"]
+           "--mode", mode, "--duration", str(duration), "--out", str(out), "--no-plots", *args]
     for p in extra:
         cmd += ["--param", p]
     proc = subprocess.run(cmd, env=env(domain), capture_output=True, text=True, timeout=600)
     doc = json.loads((out / "metrics.json").read_text())
     assert proc.returncode == 0, (proc.stdout[-2000:], proc.stderr[-3000:], doc.get("error"), doc.get("logs"))
+    assert doc["ok"] is True and doc["error"] is None and doc["control"]["ok"] is True
     return doc
 
 
@@ -57,6 +58,7 @@ def test_lockstep_stack_equals_the_inprocess_simulation(tmp_path, controller):
     ref = inprocess("fivebar", controller, 1.0, 0)
     assert m["missing_samples"] == 0
     assert set(doc["ros"]["exit_codes"].values()) == {0}
+    assert doc["control"]["applied_percent"] == 100.0          # lockstep: every sample's command applied
     assert m["rms_error_mm"] == pytest.approx(ref["rms_error_mm"], rel=1e-9)
     assert m["max_error_mm"] == pytest.approx(ref["max_error_mm"], rel=1e-9)
 
@@ -89,11 +91,16 @@ def test_realtime_stack_tracks_like_the_simulation(tmp_path):
     from ros_plumbing.rt import cpu_jiffies, steal_percent
 
     j0 = cpu_jiffies()
-    doc = bringup(tmp_path, 93, mode="realtime", duration=8.0)
+    # the bringup fails a run below 99 % of the periods with a fresh command applied; this
+    # test is about the tracking on a shared machine whose load other sessions set, so it
+    # asks only for what it asserts below (half the samples) and prints the figure
+    doc = bringup(tmp_path, 93, mode="realtime", duration=8.0,
+                  args=("--min-applied-percent", "50", "--max-missing-percent", "50"))
     steal = steal_percent(j0, cpu_jiffies())
     m = doc["controllers"]["computed_torque"]
     bridge = doc["ros"]["diagnostics"]["hw_bridge"]
-    print(f"realtime: {m['missing_samples']} of {m['samples']} samples not recorded, RMS {m['rms_error_mm']:.4f} "
+    print(f"realtime: {m['missing_samples']} of {m['samples']} samples not recorded, a fresh command applied in "
+          f"{doc['control']['applied_percent']} % of the periods, RMS {m['rms_error_mm']:.4f} "
           f"mm, bridge {bridge.get('state')}, missed deadlines {bridge.get('missed_deadlines')}, "
           f"hypervisor steal {steal} %")
     if steal >= STEAL_LIMIT_PERCENT:

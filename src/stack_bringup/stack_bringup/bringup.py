@@ -4,15 +4,36 @@
         --mode lockstep --duration 19 --out results/fivebar-computed_torque
 
 starts ``hw_bridge`` (``--backend sim``: the emulated DAQ, amplifiers and robot; or
-``--backend hardware`` with ``--bridge-param can.interface:=socketcan`` ...), the
+``--backend hardware`` with ``--param bridge:can.interface:=socketcan`` ...), the
 ``forward_kinematics``, ``trajectory`` and ``controller`` nodes, each its own process
-in the robot's namespace; records ``controller_state`` and ``/diagnostics`` until the trajectory's last sample; stops the nodes with SIGINT (the
+in the robot's namespace; records ``controller_state``, ``bridge_state`` and
+``/diagnostics`` until the trajectory's last sample; stops the nodes with SIGINT (the
 bridge last, so the output is zeroed by its watchdog and then by its own shutdown);
-checks that every process exited 0; and writes ``metrics.json`` (the shape of
-``robot_models.simulate``'s, plus a ``ros`` section with the bridge's timing figures
-and the CPU use of each process: ``cpu_percent`` over each process's life, start-up
-included, and ``cpu_percent_running`` from the first recorded sample to the stop,
-the recorder's - this process's - too), ``summary.md`` and the plots.
+and writes ``metrics.json`` (the shape of ``robot_models.simulate``'s, plus ``ok``,
+``error``, a ``control`` section - was the robot under control, and what the run lost -
+and a ``ros`` section with the bridge's figures, each process's exit code, CPU use and
+``process-stats`` line), ``summary.md`` and the plots.
+
+The run **fails** (exit code 1, ``"ok": false``, the reason in ``error``) when
+
+* a node process exits before the end (named, with its exit code and log tail);
+* the bridge faults or is e-stopped (``bridge_state``), or stays in ``timeout`` (no
+  command applied) for ``TIMEOUT_LIMIT_S``: the bringup stops the stack at once
+  (within ~1-2 s) and writes the report with what it has;
+* no new sample is recorded for ``STALL_LIMIT_S`` once the experiment started;
+* the bridge applied a fresh command in fewer than ``--min-applied-percent`` (99) of
+  the sample periods of the experiment (from the loop closing to the last sample;
+  bridge_state's sample and commands-applied counters), or more than
+  ``--max-missing-percent`` (1) of the experiment's samples are missing from the record;
+* ``--timeout`` passes first (default 60 s + 1.5 x the duration, 8 x in lockstep).
+
+SIGINT/SIGTERM to the bringup stops the stack the same way, writes the report
+(``error``: "interrupted (SIGINT)") and exits 130 (143 for SIGTERM).  A bridge that
+starts disabled (the hardware backend, or ``auto_enable:=false``) waits for its
+``enable`` service: the bringup says so after ``DISABLED_NOTICE_S`` and keeps waiting
+(up to ``--timeout``); ``--enable`` calls the service itself once the bridge is up.
+The experiment starts at the enable: commands computed before it were not applied
+and are not part of the record.  Exit code 2: a bad argument.
 
 This is what ``ros2 launch fivebar_control sim.launch.py`` does for users with a full
 ROS 2 install (``launch`` and ``launch_ros`` are not installable from PyPI).
@@ -27,6 +48,7 @@ import subprocess
 import sys
 import threading
 import time
+import warnings
 
 import rclpy
 import rclpy.task
@@ -36,7 +58,7 @@ from robot_models.controllers import CONTROLLER_ORDER, check_controller_name
 from robot_models.description import load_description
 from robot_models.report import metrics, write_metrics, write_plots, write_summary
 
-from ros_plumbing.node_main import make_executor
+from ros_plumbing.node_main import PROCESS_STATS, make_executor
 from .recorder import Recorder
 
 NODES = {
@@ -49,6 +71,24 @@ NODES = {
 START_ORDER = ("controller", "forward_kinematics", "trajectory", "bridge")
 STOP_ORDER = ("trajectory", "controller", "forward_kinematics", "bridge")
 
+#: the run fails below this share of the experiment's sample periods with a fresh command applied
+MIN_APPLIED_PERCENT = 99.0
+#: ... or above this share of the experiment's samples missing from the record
+MAX_MISSING_PERCENT = 1.0
+#: seconds without a new recorded sample, once the experiment started: the stack stalled
+STALL_LIMIT_S = 10.0
+#: seconds in the bridge's ``timeout`` state (no command applied) that end the run
+TIMEOUT_LIMIT_S = 2.0
+#: seconds a disabled bridge waits before the bringup says that it waits for ``enable``
+DISABLED_NOTICE_S = 2.0
+#: exit codes of an interrupted run
+INTERRUPTED_EXIT = {signal.SIGINT: 130, signal.SIGTERM: 143}
+#: the bridge's /diagnostics values copied into the report's ``control`` section
+BRIDGE_FIGURES = ("samples", "commands_applied", "timeouts", "resumes", "skipped_samples", "missed_deadlines",
+                  "feedback_missing", "faults", "estops", "commands_rejected", "commands_ignored_state",
+                  "lockstep_timeouts", "device_watchdog_trips", "device_state", "stalls_over_20ms",
+                  "stall_histogram_ms", "stall_1", "stall_2", "stall_3")
+
 
 def _cpu_seconds(pid: int) -> float | None:
     try:
@@ -59,15 +99,18 @@ def _cpu_seconds(pid: int) -> float | None:
         return None
 
 
-def wait_for_publisher(node, topic: str, stack: "Stack", timeout: float, settle: float = 0.3) -> str:
+def wait_for_publisher(node, topic: str, stack: "Stack", timeout: float, settle: float = 0.3,
+                       stop=lambda: False) -> str:
     """Wait until ``node`` sees a publisher of ``topic`` (relative to its namespace), then
-    ``settle`` s more for the other side of the match; "" or why not."""
+    ``settle`` s more for the other side of the match; "" or why not (``stop()``: give up)."""
     t0 = time.monotonic()
     name = node.resolve_topic_name(topic)
     while node.count_publishers(name) == 0:
         dead = stack.dead()
         if dead:
-            return f"{dead[0]} exited early with code {stack.procs[dead[0]].returncode}"
+            return stack.exited(dead[0])
+        if stop():
+            return "stopped"
         if time.monotonic() - t0 > timeout:
             return f"no publisher of {name} within {timeout:.0f} s"
         time.sleep(0.05)
@@ -111,42 +154,90 @@ class Stack:
     def dead(self) -> list[str]:
         return [n for n, p in self.procs.items() if p.poll() is not None]
 
-    def stop(self, timeout: float = 15.0) -> dict[str, int]:
+    def exited(self, name: str) -> str:
+        code = self.procs[name].returncode
+        how = f"killed by {signal.Signals(-code).name}" if code < 0 else f"exit code {code}"
+        return f"the {name} process exited during the run ({how})"
+
+    def stop(self, timeout: float = 10.0) -> dict[str, int]:
+        """SIGINT to the three nodes at once, then to the bridge (whose shutdown zeroes the
+        output); a process still running after ``timeout`` s is killed (code -9)."""
         codes = {}
+        now = time.monotonic()
         if self._window0 is not None:
-            self.cpu_window["recorder"] = 100.0 * (time.process_time() - self._own0) / max(
-                time.monotonic() - self._window0[0], 1e-9)
-        for name in STOP_ORDER:
-            p = self.procs.get(name)
-            if p is None:
-                continue
+            self.cpu_window["recorder"] = 100.0 * (time.process_time() - self._own0) / max(now - self._window0[0], 1e-9)
+        for name, p in self.procs.items():
             c = _cpu_seconds(p.pid)
             if c is not None:
-                self.cpu[name] = 100.0 * c / max(time.monotonic() - self.t_start[name], 1e-9)
+                self.cpu[name] = 100.0 * c / max(now - self.t_start[name], 1e-9)
                 if self._window0 is not None and self._window0[1].get(name) is not None:
                     t0, c0 = self._window0[0], self._window0[1][name]
-                    self.cpu_window[name] = 100.0 * (c - c0) / max(time.monotonic() - t0, 1e-9)
-            if p.poll() is None:
-                p.send_signal(signal.SIGINT)
-            try:
-                codes[name] = p.wait(timeout)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                codes[name] = p.wait()
-                codes[name] = -9
+                    self.cpu_window[name] = 100.0 * (c - c0) / max(now - t0, 1e-9)
+        for group in (STOP_ORDER[:-1], STOP_ORDER[-1:]):
+            procs = {n: self.procs[n] for n in group if n in self.procs}
+            for p in procs.values():
+                if p.poll() is None:
+                    p.send_signal(signal.SIGINT)
+            deadline = time.monotonic() + timeout
+            for name, p in procs.items():
+                try:
+                    codes[name] = p.wait(max(0.1, deadline - time.monotonic()))
+                except subprocess.TimeoutExpired:
+                    p.kill()
+                    p.wait()
+                    codes[name] = -9
         return codes
 
     def tail(self, name: str, lines: int = 15) -> str:
         try:
             with open(self.logs[name], encoding="utf-8", errors="replace") as fh:
-                return "".join(fh.readlines()[-lines:])
+                kept = [line for line in fh if not line.startswith(PROCESS_STATS)]
+            return "".join(kept[-lines:])
         except OSError:
             return ""
+
+    def process_stats(self) -> dict[str, dict]:
+        """Each node's ``process-stats`` line (ros_plumbing.node_main), parsed."""
+        out = {}
+        for name, path in self.logs.items():
+            try:
+                with open(path, encoding="utf-8", errors="replace") as fh:
+                    for line in fh:
+                        if line.startswith(PROCESS_STATS):
+                            out[name] = json.loads(line[len(PROCESS_STATS):])
+            except (OSError, ValueError):
+                continue
+        return out
+
+
+class Outcome:
+    """How the run ends: the first failure wins (thread-safe)."""
+
+    def __init__(self):
+        self._lock = threading.Lock()
+        self.status, self.why = "running", ""
+        self.t_failed: float | None = None
+        self.signal: int | None = None
+
+    def fail(self, why: str, status: str = "failed") -> None:
+        with self._lock:
+            if self.status in ("running", "ok"):
+                self.status, self.why, self.t_failed = status, why, time.monotonic()
+
+    def finish(self) -> None:
+        with self._lock:
+            if self.status == "running":
+                self.status = "ok"
+
+
+def _say(text: str) -> None:
+    print(f"bringup: {text}", file=sys.stderr, flush=True)
 
 
 def run_stack(robot: str, controller: str, mode: str, duration: float, out: str, backend: str = "sim",
               extra: dict[str, list[str]] | None = None, timeout: float | None = None,
-              plots: bool = True) -> dict:
+              plots: bool = True, enable: bool = False, min_applied_percent: float = MIN_APPLIED_PERCENT,
+              max_missing_percent: float = MAX_MISSING_PERCENT) -> dict:
     """Run the stack once; returns the metrics document (also written to ``out``)."""
     desc = load_description(robot)
     check_controller_name(controller)
@@ -160,33 +251,88 @@ def run_stack(robot: str, controller: str, mode: str, duration: float, out: str,
     params.setdefault("bridge", []).insert(0, f"backend:={backend}")
     params.setdefault("trajectory", []).insert(0, f"trajectory.duration:={float(duration)}")
     stack = Stack(robot, mode, params, env, out)
+    enable_cmd = f"ros2 service call /{robot}/enable std_srvs/srv/Trigger"
 
-    rclpy.init(args=None)
+    # the bringup's own arguments (--param NODE:NAME:=VALUE ...) are not for rcl
+    rclpy.init(args=["stack_bringup"])
     recorder = Recorder(desc.model, duration, reliable=(mode == "lockstep"), namespace=f"/{robot}")
     executor = make_executor()
     executor.add_node(recorder)
     timeout = timeout if timeout is not None else 60.0 + (duration * (8.0 if mode == "lockstep" else 1.5))
-    outcome = {"status": "ok", "why": ""}
+    outcome = Outcome()
     finished = rclpy.task.Future()
     t0 = time.monotonic()
+    notes = {"enable": "auto"}
+
+    def on_signal(signum, frame):
+        outcome.signal = outcome.signal or signum
+        outcome.fail(f"interrupted ({signal.Signals(signum).name})", status="interrupted")
+        if not finished.done():
+            finished.set_result(True)
+
+    previous = {s: signal.signal(s, on_signal) for s in INTERRUPTED_EXIT}
+
+    def call_enable() -> None:
+        notes["enable"] = "called by the bringup (--enable)"
+        _say(f"calling /{robot}/enable (--enable)")
+        from std_srvs.srv import Trigger
+        fut = recorder.enable_client.call_async(Trigger.Request())
+        t_call = time.monotonic()
+        while not fut.done() and time.monotonic() - t_call < 10.0 and not finished.done():
+            time.sleep(0.05)
+        if not fut.done():
+            outcome.fail(f"the enable service of /{robot} did not answer within 10 s")
+        elif not fut.result().success:
+            outcome.fail(f"enable failed: {fut.result().message}")
+        else:
+            notes["enable"] += f": {fut.result().message}"
 
     def monitor():
         """Ends the run (in a worker thread: the executor must spin in the main thread)."""
-        marked = False
-        while not recorder.done.wait(0.2):
+        marked = noticed = enabled = False
+        while not finished.done():
+            if recorder.done.wait(0.1):
+                break
+            now = time.monotonic()
             if not marked and recorder.received:
                 stack.mark_window()            # the stack runs: the first sample is recorded
                 marked = True
             dead = stack.dead()
             if dead:
-                outcome.update(status="failed", why=f"{dead[0]} exited early with code "
-                                                    f"{stack.procs[dead[0]].returncode}")
+                outcome.fail(stack.exited(dead[0]))
                 break
-            if time.monotonic() - t0 > timeout:
-                outcome.update(status="failed", why=f"timed out after {timeout:.0f} s with "
-                                                    f"{recorder.received} samples")
+            s = recorder.state
+            if s is not None and s.state in ("fault", "estop"):
+                outcome.fail(f"bridge {s.state}: {s.reason}")
                 break
-        finished.set_result(True)
+            if s is not None and s.state == "timeout" and recorder.t0 is not None \
+                    and now - recorder.state_since > TIMEOUT_LIMIT_S:
+                outcome.fail(f"the bridge applied no command for {now - recorder.state_since:.1f} s ({s.reason})")
+                break
+            if s is not None and s.state == "disabled" and recorder.accept_from_ns is None:
+                if enable and not enabled and recorder.enable_client.service_is_ready():
+                    enabled = True
+                    call_enable()
+                elif not enable and not noticed and now - recorder.state_since > DISABLED_NOTICE_S:
+                    noticed = True
+                    notes["enable"] = "waited for the enable service"
+                    _say(f"the bridge is disabled ({s.reason}) and waits for `{enable_cmd}` (or run the "
+                         f"bringup with --enable); waiting up to {max(0.0, timeout - (now - t0)):.0f} s more")
+            if recorder.t0 is not None and now - recorder.last_arrival > STALL_LIMIT_S:
+                outcome.fail(f"no controller_state for {now - recorder.last_arrival:.0f} s after "
+                             f"{recorder.received} samples (bridge {s.state + ': ' + s.reason if s else 'state unknown'})")
+                break
+            if now - t0 > timeout:
+                if s is not None and s.state == "disabled" and recorder.accept_from_ns is None:
+                    why = f"the bridge stayed disabled (it waits for `{enable_cmd}`; --enable calls it)"
+                elif s is None:
+                    why = "no bridge_state from the bridge"
+                else:
+                    why = f"bridge {s.state}: {s.reason}"
+                outcome.fail(f"timed out after {timeout:.0f} s with {recorder.received} samples: {why}")
+                break
+        if not finished.done():
+            finished.set_result(True)
 
     try:
         for name in START_ORDER[:-1]:
@@ -194,57 +340,103 @@ def run_stack(robot: str, controller: str, mode: str, duration: float, out: str,
         # the bridge last, once the recorder is matched with the controller's state stream:
         # a volatile stream gives a late subscriber nothing of what was sent before, and a
         # record that starts late would silently be a different run
-        why = wait_for_publisher(recorder, "controller_state", stack, timeout=60.0)
+        why = wait_for_publisher(recorder, "controller_state", stack, timeout=60.0, stop=finished.done)
         if why:
-            outcome.update(status="failed", why=why)
-            finished.set_result(True)
+            if why != "stopped":
+                outcome.fail(why)
         else:
             stack.start(START_ORDER[-1])
             threading.Thread(target=monitor, daemon=True).start()
-        while not finished.done():
-            executor.spin_until_future_complete(finished, timeout_sec=0.1)
+            while not finished.done():
+                executor.spin_until_future_complete(finished, timeout_sec=0.1)
+        outcome.finish()
     finally:
         wall = time.monotonic() - t0
+        t_stop = time.monotonic()
         codes = stack.stop()
+        stop_s = time.monotonic() - t_stop
         executor.shutdown(timeout_sec=1.0)
         recorder.destroy_node()
         rclpy.try_shutdown()
-    status, why = outcome["status"], outcome["why"]
-    bad = {k: v for k, v in codes.items() if v != 0}
-    if bad and status == "ok":
-        status, why = "failed", f"non-zero exit codes {bad}"
-    rec, missing = recorder.record(desc.chain)
-    rec.controller = controller
-    if controller != "adaptive":
-        rec.internal.pop("theta_hat", None)
-    rec.ok = status == "ok"
-    rec.reason = why
-    m = metrics(rec, desc.model.angular_pose_indices, desc.model.effort_units)
-    m["missing_samples"] = missing
+        for s, h in previous.items():
+            signal.signal(s, h)
+    return _report(robot, controller, mode, backend, desc, out, stack, recorder, outcome, codes, wall, stop_s,
+                   notes, plots, min_applied_percent, max_missing_percent)
+
+
+def _report(robot, controller, mode, backend, desc, out, stack, recorder, outcome, codes, wall, stop_s, notes,
+            plots, min_applied_percent, max_missing_percent) -> dict:
     diag = {}
     for name, values in recorder.diagnostics.items():
         key = name.lstrip("/")
         if key.startswith(f"{robot}/"):
             diag[key[len(robot) + 1:].split(":")[0]] = values
-    ros = {"mode": mode, "backend": backend, "wall_time_s": round(wall, 3),
+    bridge = diag.get("hw_bridge", {})
+    problems = [outcome.why] if outcome.status != "ok" else []
+    bad = {k: v for k, v in codes.items() if v != 0}
+    if bad and outcome.status == "ok":
+        problems.append(f"non-zero exit codes {bad}")
+    rec, missing = recorder.record(desc.chain)
+    applied = recorder.applied()
+    control = {"bridge_state": None if recorder.state is None else dict(recorder.state.__dict__),
+               "state_history": recorder.state_history[:40], "enable": notes["enable"],
+               "min_applied_percent": min_applied_percent, "max_missing_percent": max_missing_percent,
+               "experiment_samples": recorder.N, "missing_samples": missing,
+               "missing_percent": round(100.0 * missing / recorder.N, 3), "before_enable": recorder.before_enable,
+               **(applied or {"samples": 0, "commands_applied": 0, "applied_percent": None}),
+               "bridge": {k: bridge[k] for k in BRIDGE_FIGURES if k in bridge}}
+    if outcome.status == "ok":
+        # figures of a run that ended as planned: was the robot kept under control throughout?
+        if applied is None:
+            s = recorder.state
+            problems.append("the bridge never applied a command" + (f" (bridge {s.state}: {s.reason})" if s else ""))
+        elif applied["applied_percent"] is not None and applied["applied_percent"] < min_applied_percent:
+            problems.append(f"the bridge applied a fresh command in only {applied['applied_percent']:.2f} % of the "
+                            f"{applied['samples']} sample periods of the experiment (minimum {min_applied_percent:g} "
+                            f"%): {bridge.get('timeouts', '?')} timeouts, {bridge.get('skipped_samples', '?')} "
+                            f"samples skipped")
+        if control["missing_percent"] > max_missing_percent:
+            problems.append(f"{missing} of {recorder.N} samples ({control['missing_percent']:.2f} %) missing from "
+                            f"the record (tolerance {max_missing_percent:g} %)")
+        if bridge.get("faults", "0") != "0" or bridge.get("device_watchdog_trips", "0") != "0":
+            problems.append(f"the bridge counted {bridge.get('faults')} faults and the DAQ "
+                            f"{bridge.get('device_watchdog_trips')} watchdog trips ({bridge.get('_message', '')})")
+    ok = not problems
+    control["ok"] = ok
+    rec.controller = controller
+    if controller != "adaptive":
+        rec.internal.pop("theta_hat", None)
+    rec.ok = ok
+    rec.reason = "; ".join(problems)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)     # an empty record has no RMS
+        m = metrics(rec, desc.model.angular_pose_indices, desc.model.effort_units)
+    m["missing_samples"] = missing
+    ros = {"mode": mode, "backend": backend, "wall_time_s": round(wall, 3), "stop_s": round(stop_s, 2),
            "samples_per_second": round(recorder.received / max(recorder.last_arrival - recorder.first_arrival,
                                                                 1e-9), 1),
            "exit_codes": codes, "cpu_percent": {k: round(v, 1) for k, v in stack.cpu.items()},
            "cpu_percent_running": {k: round(v, 1) for k, v in stack.cpu_window.items()},
-           "diagnostics": diag}
-    doc_extra = {"source": "stack_bringup.bringup (ROS 2 stack)", "ros": ros}
-    if status != "ok":
-        doc_extra["error"] = why
+           "processes": stack.process_stats(), "diagnostics": diag}
+    if outcome.t_failed is not None:
+        ros["failure_to_stopped_s"] = round(time.monotonic() - outcome.t_failed, 2)
+    exit_code = 0 if ok else INTERRUPTED_EXIT.get(outcome.signal, 1) if outcome.status == "interrupted" else 1
+    doc_extra = {"source": "stack_bringup.bringup (ROS 2 stack)", "ok": ok,
+                 "error": "; ".join(problems) if problems else None, "exit_code": exit_code,
+                 "control": control, "ros": ros}
+    if not ok:
         doc_extra["logs"] = {n: stack.tail(n) for n in stack.procs}
     write_metrics(out, robot, {controller: m}, doc_extra)
+    applied_note = ("no command applied" if applied is None or applied["applied_percent"] is None else
+                    f"a fresh command applied in {applied['applied_percent']:.2f} % of {applied['samples']} periods")
     write_summary(out, robot, {controller: m}, f"{robot}: ROS 2 stack, {controller}, {mode} mode, {backend} backend",
-                  notes=f"{recorder.received} samples recorded, {missing} missing. Process logs: "
+                  notes=f"{'OK' if ok else 'FAILED: ' + doc_extra['error']}. {recorder.received} samples recorded, "
+                        f"{missing} missing; {applied_note}. Process logs: "
                         f"{', '.join(os.path.basename(v) for v in stack.logs.values())}.")
     if plots and recorder.received:
         write_plots(out, {controller: rec}, desc.model.pose_names, desc.model.effort_units,
                     desc.model.angular_pose_indices)
-    doc = {"robot": robot, "controllers": {controller: m}, **doc_extra}
-    return doc
+    return {"robot": robot, "controllers": {controller: m}, **doc_extra}
 
 
 def _param_list(values):
@@ -268,7 +460,14 @@ def main(argv=None, default_robot: str = "fivebar") -> int:
     ap.add_argument("--out", default=None, help="output directory (default results/<robot>-<controller>)")
     ap.add_argument("--param", action="append", metavar="NODE:NAME:=VALUE",
                     help="extra node parameter, e.g. bridge:can.channel:=can0 (repeatable)")
-    ap.add_argument("--timeout", type=float, default=None)
+    ap.add_argument("--enable", action="store_true",
+                    help="call the bridge's enable service once it is up (the hardware backend starts disabled)")
+    ap.add_argument("--timeout", type=float, default=None, help="seconds for the whole run, waiting for an "
+                    "enable included (default 60 + 1.5 x the duration, 8 x in lockstep)")
+    ap.add_argument("--min-applied-percent", type=float, default=MIN_APPLIED_PERCENT,
+                    help="fail below this share of sample periods with a fresh command applied")
+    ap.add_argument("--max-missing-percent", type=float, default=MAX_MISSING_PERCENT,
+                    help="fail above this share of samples missing from the record")
     ap.add_argument("--no-plots", action="store_true")
     args = ap.parse_args(argv)
     try:
@@ -280,11 +479,13 @@ def main(argv=None, default_robot: str = "fivebar") -> int:
     duration = args.duration if args.duration is not None else float(desc.trajectory.get("duration", 10.0))
     out = args.out or os.path.join("results", f"{args.robot}-{args.controller}")
     doc = run_stack(args.robot, args.controller, args.mode, duration, out, args.backend,
-                    _param_list(args.param), args.timeout, not args.no_plots)
+                    _param_list(args.param), args.timeout, not args.no_plots, enable=args.enable,
+                    min_applied_percent=args.min_applied_percent, max_missing_percent=args.max_missing_percent)
     m = doc["controllers"][args.controller]
-    print(json.dumps({"out": out, "rms_error_mm": m["rms_error_mm"], "max_error_mm": m["max_error_mm"],
-                      "missing_samples": m["missing_samples"], "error": doc.get("error")}))
-    return 0 if "error" not in doc else 1
+    print(json.dumps({"out": out, "ok": doc["ok"], "rms_error_mm": m["rms_error_mm"],
+                      "max_error_mm": m["max_error_mm"], "missing_samples": m["missing_samples"],
+                      "applied_percent": doc["control"]["applied_percent"], "error": doc["error"]}))
+    return doc["exit_code"]
 
 
 if __name__ == "__main__":

@@ -1,20 +1,32 @@
-"""Records a run of the stack: controller_state and /diagnostics.
+"""Records a run of the stack: controller_state, the bridge's state and /diagnostics.
 
-Samples are indexed by their stamp, k = (t_k - t_0) / dt with t_0 the stamp of the
-first controller_state, so a lost or repeated message cannot shift the record; the
-number of samples missing is counted.
+The experiment starts when the bridge accepts commands: controller_state samples
+stamped before the ``accept_from_ns`` of the bridge's first enable (``bridge_state``,
+ros_plumbing.bridge_state) were computed while nothing was applied and are not part
+of the record (they are counted, ``before_enable``).  Samples are indexed by their
+stamp, k = (t_k - t_0) / dt with t_0 the first recorded stamp, so a lost or repeated
+message cannot shift the record; the number of samples missing is counted.
+
+From ``bridge_state`` the recorder keeps every change of state (with its time), the
+first state in which the loop was closed (``closed``: the bridge's sample counter and
+commands-applied counter at that instant) and the latest state, so that the bringup
+can tell how many of the experiment's samples had a fresh command applied
+(:meth:`Recorder.applied`), and whether the bridge faulted or was stopped.
 """
 from __future__ import annotations
 
+import collections
 import threading
 import time
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
 
+from ros_plumbing import bridge_state
 from ros_plumbing.cdr import parse_float64_multiarray
 from ros_plumbing.messages import STAMP_WORDS
 
@@ -32,14 +44,27 @@ class Recorder(Node):
         self.first_arrival = self.last_arrival = 0.0
         self.received = 0
         self.duplicates = 0
+        self.before_enable = 0               # controller_state stamped before the bridge accepted commands
+        self._pending: collections.deque = collections.deque(maxlen=20000)   # until the first enable is known
+        self.accept_from_ns: int | None = None
         self.done = threading.Event()
         self.diagnostics: dict[str, dict] = {}
         self.diag_levels: dict[str, int] = {}
+        # the bridge's state (bridge_state)
+        self.state: bridge_state.BridgeState | None = None
+        self.state_since = 0.0               # monotonic time of the last change of (state, reason)
+        self.state_history: list[dict] = []  # every change of (state, reason), with the time since t_created
+        self.closed: bridge_state.BridgeState | None = None   # first state with the loop closed
+        self.at_done: bridge_state.BridgeState | None = None  # the state when the last sample was recorded
+        self.t_created = time.monotonic()
         self.create_subscription(Float64MultiArray, "controller_state", self.on_state,
                                  QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000,
                                             reliability=ReliabilityPolicy.RELIABLE), raw=True)
         self.create_subscription(DiagnosticArray, "/diagnostics", self.on_diagnostics, 100)
+        self.create_subscription(DiagnosticStatus, bridge_state.TOPIC, self.on_bridge_state, bridge_state.qos())
+        self.enable_client = self.create_client(Trigger, "enable")
 
+    # ------------------------------------------------------------ controller_state
     def on_state(self, raw):
         parsed = parse_float64_multiarray(raw)
         if parsed is None:
@@ -48,12 +73,22 @@ class Recorder(Node):
         else:
             data = parsed[1]
         stamp = int(data[0]) * 1_000_000_000 + int(data[1])
+        if self.accept_from_ns is None:
+            self._pending.append((stamp, np.array(data)))
+            return
+        self._add(stamp, data)
+
+    def _add(self, stamp: int, data) -> None:
+        if stamp < self.accept_from_ns:
+            self.before_enable += 1
+            return
         if self.t0 is None:
             self.t0 = stamp
             self.first_arrival = time.monotonic()
         self.last_arrival = time.monotonic()
         k = (stamp - self.t0) // self.dt_ns
-        if k >= self.N - 1:
+        if k >= self.N - 1 and not self.done.is_set():
+            self.at_done = self.state
             self.done.set()           # the last sample of the run (or one after it: samples may skip)
         if not 0 <= k < self.N:
             return
@@ -70,6 +105,40 @@ class Recorder(Node):
     def last_sample(self) -> int:
         return int(np.max(np.nonzero(~np.isnan(self.cstate[:, 0]))[0], initial=-1))
 
+    # ------------------------------------------------------------ bridge_state
+    def on_bridge_state(self, msg):
+        s, why = bridge_state.decode(msg)
+        if s is None:
+            self.get_logger().warning(why)
+            return
+        prev = self.state
+        self.state = s
+        if prev is None or (prev.state, prev.reason) != (s.state, s.reason):
+            self.state_since = time.monotonic()
+            self.state_history.append({"t_s": round(self.state_since - self.t_created, 3), "state": s.state,
+                                       "reason": s.reason, "sample": s.sample})
+        if self.closed is None and s.closed:
+            self.closed = s
+        if self.accept_from_ns is None and s.accepting:
+            # the first enable: what the controller computed before it was not applied
+            self.accept_from_ns = s.accept_from_ns
+            pending, self._pending = list(self._pending), collections.deque()
+            for stamp, data in sorted(pending, key=lambda p: p[0]):
+                self._add(stamp, data)
+
+    def applied(self) -> dict | None:
+        """Commands the bridge applied over the experiment: from the first state with the
+        loop closed to the state when the last sample was recorded (or the latest one).
+        None when the loop never closed."""
+        end = self.at_done or self.state
+        if self.closed is None or end is None:
+            return None
+        samples = end.sample - self.closed.sample
+        applied = end.commands_applied - self.closed.commands_applied
+        return {"samples": samples, "commands_applied": applied,
+                "applied_percent": round(100.0 * applied / samples, 3) if samples > 0 else None}
+
+    # ------------------------------------------------------------ /diagnostics
     def on_diagnostics(self, msg):
         for st in msg.status:
             self.diagnostics[st.name] = {kv.key: kv.value for kv in st.values}
