@@ -1,7 +1,14 @@
 """The colcon layout: `colcon build` of the workspace installs every documented
 `ros2 run` executable under install/<pkg>/lib/<pkg>/, the ament index marks every
-package, and each node executable starts from the install and exits 0 on SIGINT."""
+package, and each node executable starts from the install and exits 0 on SIGINT.
+
+The build also warms the numba kernels into the install tree (stack_bringup's setup.py
+runs stack_bringup.warm; here for the five-bar only, STACK_BRINGUP_WARM=fivebar, to keep
+the build short): a node started from the fresh install compiles nothing - it loads
+every kernel from the install's cache (the bridge's plant integrator, a closure numba
+cannot cache, excepted) - and nothing compiles after its start-up."""
 import glob
+import json
 import os
 import shutil
 import signal
@@ -37,11 +44,16 @@ def install(tmp_path_factory):
     base = tmp_path_factory.mktemp("ws")
     env = dict(os.environ)
     env["PATH"] = f"{Path(sys.executable).parent}:{env['PATH']}"
+    env["STACK_BRINGUP_WARM"] = "fivebar"
+    env.pop("NUMBA_CACHE_DIR", None)
     proc = subprocess.run([colcon, "--log-base", str(base / "log"), "build", "--base-paths", str(ROOT / "src"),
                            "--build-base", str(base / "build"), "--install-base", str(base / "install")],
                           cwd=base, capture_output=True, text=True, timeout=600, env=env)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
-    return base / "install"
+    install = base / "install"
+    # the build warmed nothing but the install tree (no cache beside the sources used)
+    assert list((install / "robot_models").rglob("__pycache__/*.nbi")), "the build left no numba cache"
+    return install
 
 
 def test_every_package_is_in_the_ament_index(install):
@@ -75,18 +87,31 @@ def _install_env(install):
 
 
 @pytest.mark.parametrize("exe", NODES)
-def test_node_executables_start_from_the_install_and_stop_cleanly(install, exe):
+def test_node_executables_start_from_the_install_without_compiling_and_stop_cleanly(install, exe, tmp_path):
     env = _install_env(install)
+    env.pop("NUMBA_CACHE_DIR", None)
     path = install / "fivebar_control" / "lib" / "fivebar_control" / exe
-    proc = subprocess.Popen([str(path), "--ros-args", "-r", "__ns:=/colcon_test"], env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    time.sleep(6.0)
-    alive = proc.poll() is None
-    proc.send_signal(signal.SIGINT)
-    try:
-        out, _ = proc.communicate(timeout=20)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        out, _ = proc.communicate()
+    log = tmp_path / f"{exe}.log"
+    with open(log, "w") as fh:
+        proc = subprocess.Popen([str(path), "--ros-args", "-r", "__ns:=/colcon_test"], env=env,
+                                stdout=fh, stderr=subprocess.STDOUT, text=True)
+        # until the end of its start-up (node_main logs "started in"), then one second more
+        t_end = time.monotonic() + 120
+        while proc.poll() is None and "started in" not in log.read_text() and time.monotonic() < t_end:
+            time.sleep(0.1)
+        time.sleep(1.0)
+        alive = proc.poll() is None
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+    out = log.read_text()
     assert alive, f"{exe} exited early:\n{out[-2000:]}"
     assert proc.returncode == 0, f"{exe} exit code {proc.returncode}:\n{out[-2000:]}"
+    stats = json.loads(next(line for line in out.splitlines() if line.startswith("process-stats: "))[15:])
+    print(f"{exe}: started in {stats['start_up_s']} s from the fresh install, compiled {stats['jit_compiled']}")
+    uncacheable = [n for n in stats["jit_compiled"] if not n.startswith("robot_models.engine.rk4_stepper.")]
+    assert uncacheable == [], f"{exe} compiled kernels at start-up that the build should have cached"
+    assert stats["jit_compilations_after_start"] == 0, stats

@@ -200,6 +200,7 @@ class ProcessActivity:
             out["start_up_gc"] = {"collections": list(self.start_up_gc[0]), "ms": self.start_up_gc[1],
                                   "max_ms": self.start_up_gc[2]}
         return {**out, "jit_compilations": self.compiles, "jit_compile_s": round(self.compile_s, 2),
+                "jit_compiled": sorted({n for _, _, n in list(self.compile_events)})[:20],
                 "jit_compilations_after_start": self.compiles_after_start,
                 "jit_compiled_after_start": list(self.compiled_after_start)}
 
