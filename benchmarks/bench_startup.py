@@ -39,18 +39,24 @@ PACKAGES = ["robot_models", "ros_plumbing", "pose_control", "hw_bridge", "stack_
 NODES = ["bridge", "forward_kinematics", "trajectory", "controller"]
 
 
-def colcon_build(base: Path) -> tuple[Path, float]:
+def colcon_build(base: Path, warm: str | None = None) -> tuple[Path, float, str]:
+    """``colcon build`` of the workspace into ``base`` (build, install, log): (install
+    tree, seconds, why it failed or ""). ``warm``: STACK_BRINGUP_WARM for the build
+    (None: the default, every robot; "0": no kernel warm-up)."""
     colcon = shutil.which("colcon") or str(Path(sys.executable).parent / "colcon")
+    if not os.path.exists(colcon):
+        return base / "install", 0.0, "colcon is not installed (requirements.txt installs colcon-common-extensions)"
     env = dict(os.environ)
     env["PATH"] = f"{Path(sys.executable).parent}:{env['PATH']}"
     env.pop("NUMBA_CACHE_DIR", None)
+    if warm is not None:
+        env["STACK_BRINGUP_WARM"] = warm
     t0 = time.monotonic()
     proc = subprocess.run([colcon, "--log-base", str(base / "log"), "build", "--base-paths", str(ROOT / "src"),
                            "--build-base", str(base / "build"), "--install-base", str(base / "install")],
-                          cwd=base, capture_output=True, text=True, env=env)
-    if proc.returncode != 0:
-        raise SystemExit(f"colcon build failed:\n{proc.stdout[-3000:]}{proc.stderr[-3000:]}")
-    return base / "install", time.monotonic() - t0
+                          cwd=base, capture_output=True, text=True, env=env, timeout=1200)
+    why = "" if proc.returncode == 0 else f"colcon build failed:\n{proc.stdout[-3000:]}{proc.stderr[-3000:]}"
+    return base / "install", time.monotonic() - t0, why
 
 
 def install_env(install: Path, domain: int) -> dict:
@@ -158,8 +164,10 @@ def main(argv=None) -> int:
     else:
         base = Path(args.keep) if args.keep else Path(tmp := tempfile.mkdtemp(prefix="bench_startup_"))
         base.mkdir(parents=True, exist_ok=True)
-        install, out["build_s"] = colcon_build(base)
-        out["build_s"] = round(out["build_s"], 1)
+        install, build_s, why = colcon_build(base)
+        if why:
+            raise SystemExit(why)
+        out["build_s"] = round(build_s, 1)
     out["numba_cache_files_after_build"] = len(numba_cache_files(install))
     j0 = cpu_jiffies()
     nodes = {}

@@ -16,7 +16,11 @@ CASES = {
     "bridge": (["bench_bridge.py", "--only", "codecs,work,lockstep,bus_load", "--cycles", "100"], None),
     "stack": (["bench_stack.py", "--realtime", "0", "--lockstep", "0.3", "--floor", "0.2"], "fivebar"),
     "serial2r_grasp": (["serial2r_grasp.py", "--out", "grasp", "--forces", "0"], None),
+    # a few seconds of the soak run, with one CPU-bound process beside it
+    "soak": (["bench_soak.py", "--minutes", "0.1", "--stress", "1", "--rss-period", "1"], "fivebar"),
 }
+#: benchmarks whose exit code says something about the run (bench_soak: 1 = robot not kept)
+VERDICT = {"soak"}
 
 
 @pytest.mark.parametrize("case", sorted(CASES))
@@ -25,10 +29,33 @@ def test_benchmark_runs_and_prints_json(case, tmp_path):
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(70 + sorted(CASES).index(case)))
     proc = subprocess.run([sys.executable, str(ROOT / "benchmarks" / args[0]), *args[1:]], cwd=tmp_path, env=env,
                           capture_output=True, text=True, timeout=600)
-    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert proc.returncode == 0 or (case in VERDICT and proc.returncode == 1), proc.stderr[-3000:]
     doc = json.loads(proc.stdout[proc.stdout.index("{"):])
     assert doc
     if robot is not None:
         assert doc.get("robot") == robot
     if case == "stack":
         assert doc["bare_loop"]["ticks"] == 200 and 0.0 <= doc["bare_loop"]["vm_steal_percent"] <= 100.0
+    if case == "soak":
+        # the exit code and the verdict agree, and the verdict agrees with the bringup's report
+        assert (proc.returncode == 0) == (doc["verdict"] == "kept") == doc["bringup"]["ok"], doc["why"]
+        assert doc["verdict"] in ("kept", "stopped safely", "plant failure", "not kept") and doc["why"]
+        assert f"robot {doc['verdict'].upper()}" in proc.stderr
+        assert {"bridge", "controller", "forward_kinematics", "trajectory", "recorder"} <= set(doc["rss"])
+        assert all(r["samples"] >= 1 and r["max_mb"] > 0 for r in doc["rss"].values())
+        assert int(doc["bridge"]["samples"]) > 0 and "stall_histogram_ms" in doc["bridge"]
+        assert 0.0 <= doc["vm_steal_percent"] <= 100.0 and doc["bridge_state"]["state"]
+        assert set(doc["processes"]) == {"bridge", "controller", "forward_kinematics", "trajectory"}
+
+
+def test_bench_startup_runs_and_prints_json(colcon_install, tmp_path):
+    """bench_startup.py on the session's colcon install (its own build is what the colcon
+    tests run): one node started twice from it."""
+    proc = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "bench_startup.py"), "--install",
+                           str(colcon_install), "--nodes", "trajectory"], cwd=tmp_path, capture_output=True,
+                          text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:] + proc.stdout[-3000:]
+    doc = json.loads(proc.stdout[proc.stdout.index("{"):])
+    node = doc["nodes"]["trajectory"]
+    assert doc["robot"] == "fivebar" and node["cold_s"] > 0 and node["warm_s"] > 0, doc
+    assert doc["numba_cache_files_after_build"] > 0

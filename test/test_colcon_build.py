@@ -7,19 +7,14 @@ runs stack_bringup.warm; here for the five-bar only, STACK_BRINGUP_WARM=fivebar,
 the build short): a node started from the fresh install compiles nothing - it loads
 every kernel from the install's cache (the bridge's plant integrator, a closure numba
 cannot cache, excepted) - and nothing compiles after its start-up."""
-import glob
 import json
 import os
-import shutil
 import signal
 import subprocess
-import sys
 import time
-from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ["robot_models", "ros_plumbing", "pose_control", "hw_bridge", "stack_bringup", "fivebar_control",
             "hexapod_control"]
 # the executables the README documents, per package
@@ -37,23 +32,8 @@ pytestmark = pytest.mark.slow
 
 
 @pytest.fixture(scope="module")
-def install(tmp_path_factory):
-    colcon = shutil.which("colcon") or str(Path(sys.executable).parent / "colcon")
-    if not os.path.exists(colcon):
-        pytest.fail("colcon is not installed (requirements.txt installs colcon-common-extensions)")
-    base = tmp_path_factory.mktemp("ws")
-    env = dict(os.environ)
-    env["PATH"] = f"{Path(sys.executable).parent}:{env['PATH']}"
-    env["STACK_BRINGUP_WARM"] = "fivebar"
-    env.pop("NUMBA_CACHE_DIR", None)
-    proc = subprocess.run([colcon, "--log-base", str(base / "log"), "build", "--base-paths", str(ROOT / "src"),
-                           "--build-base", str(base / "build"), "--install-base", str(base / "install")],
-                          cwd=base, capture_output=True, text=True, timeout=600, env=env)
-    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
-    install = base / "install"
-    # the build warmed nothing but the install tree (no cache beside the sources used)
-    assert list((install / "robot_models").rglob("__pycache__/*.nbi")), "the build left no numba cache"
-    return install
+def install(colcon_install):
+    return colcon_install
 
 
 def test_every_package_is_in_the_ament_index(install):
@@ -75,21 +55,10 @@ def test_documented_executables_exist(install):
     assert list((install / "robot_models").rglob("robots/fivebar.yaml"))
 
 
-def _install_env(install):
-    env = dict(os.environ)
-    env.pop("PYTHONPATH", None)
-    sites = glob.glob(str(install / "*" / "lib" / "python3*" / "site-packages"))
-    env["PYTHONPATH"] = ":".join(sites)
-    env["AMENT_PREFIX_PATH"] = ":".join(str(install / p) for p in PACKAGES)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    env["ROS_DOMAIN_ID"] = str(150 + os.getpid() % 50)
-    return env
-
-
 @pytest.mark.parametrize("exe", NODES)
-def test_node_executables_start_from_the_install_without_compiling_and_stop_cleanly(install, exe, tmp_path):
-    env = _install_env(install)
-    env.pop("NUMBA_CACHE_DIR", None)
+def test_node_executables_start_from_the_install_without_compiling_and_stop_cleanly(install, exe, tmp_path,
+                                                                                     bench_startup):
+    env = bench_startup.install_env(install, 150 + os.getpid() % 10)
     path = install / "fivebar_control" / "lib" / "fivebar_control" / exe
     log = tmp_path / f"{exe}.log"
     with open(log, "w") as fh:

@@ -84,13 +84,14 @@ def end_of_start_up(node=None) -> float:
 
     ``ROS_PLUMBING_GC_FREEZE=0`` in the environment leaves the collector as Python has it
     (only to measure what the freeze buys: docs/PERFORMANCE.md)."""
-    if os.environ.get("ROS_PLUMBING_GC_FREEZE", "1") != "0":
+    freeze = os.environ.get("ROS_PLUMBING_GC_FREEZE", "1") != "0"
+    if freeze:
         gc.freeze()
-    stalls.activity().mark_started()
+    stalls.activity().mark_started(frozen=freeze)
     age = stalls.process_age_s()
     if node is not None:
-        node.get_logger().info(f"started in {age:.1f} s ({gc.get_freeze_count()} objects frozen, "
-                               f"{stalls.activity().compiles} kernels compiled)")
+        node.get_logger().info(f"started in {age:.1f} s ({stalls.activity().compiles} kernels compiled"
+                               f"{'' if freeze else ', gc.freeze() left out'})")
     return age
 
 

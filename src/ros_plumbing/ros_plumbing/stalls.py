@@ -73,6 +73,10 @@ class ProcessActivity:
         self.gc_ms = [0.0, 0.0, 0.0]
         self.gc_max_ms = [0.0, 0.0, 0.0]
         self.start_up_gc = None         # (counts, ms, max ms) of start-up, set by mark_started
+        # whether the start-up objects were frozen (gc.freeze) when mark_started was called;
+        # not how many: gc.get_freeze_count() walks them all with the GIL held (20-117 ms
+        # for a node's ~80 000-180 000 on this VM: it stalled the bridge's loop at 2 Hz)
+        self.frozen = False
         self.compile_events: collections.deque = collections.deque(maxlen=64)  # (t0, t1, name)
         self.lock_events: collections.deque = collections.deque(maxlen=256)    # (t0, t1) compiler lock
         self.compiles = 0
@@ -164,10 +168,12 @@ class ProcessActivity:
             self.compiled_after_start.append(f"{name} ({(t1 - t0) / 1e9:.2f} s)")
 
     # ------------------------------------------------------------ queries
-    def mark_started(self, now_ns: int | None = None) -> None:
-        """The end of start-up: compilations from here on are counted as mid-run."""
+    def mark_started(self, now_ns: int | None = None, frozen: bool = False) -> None:
+        """The end of start-up: compilations from here on are counted as mid-run
+        (``frozen``: the caller froze the start-up objects, gc.freeze)."""
         self.install_numba()
         self.started_ns = time.monotonic_ns() if now_ns is None else now_ns
+        self.frozen = frozen
         if self.start_up_gc is None:
             self.start_up_gc = (self.gc_count, [round(x, 1) for x in self.gc_ms], [round(x, 2) for x in self.gc_max_ms])
             self.gc_count, self.gc_ms, self.gc_max_ms = [0, 0, 0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]
@@ -193,9 +199,9 @@ class ProcessActivity:
 
     def summary(self) -> dict:
         """Collections per generation (count, total and longest ms) since :meth:`mark_started`
-        (``start_up_gc``: before it), the objects frozen, the compilations."""
+        (``start_up_gc``: before it), whether the start-up objects were frozen, the compilations."""
         out = {"gc_collections": list(self.gc_count), "gc_ms": [round(x, 1) for x in self.gc_ms],
-               "gc_max_ms": [round(x, 2) for x in self.gc_max_ms], "gc_frozen": gc.get_freeze_count()}
+               "gc_max_ms": [round(x, 2) for x in self.gc_max_ms], "gc_frozen": self.frozen}
         if self.start_up_gc is not None:
             out["start_up_gc"] = {"collections": list(self.start_up_gc[0]), "ms": self.start_up_gc[1],
                                   "max_ms": self.start_up_gc[2]}

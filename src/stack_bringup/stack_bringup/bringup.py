@@ -25,7 +25,7 @@ The run **fails** (exit code 1, ``"ok": false``, the reason in ``error``) when
   the sample periods of the experiment (from the loop closing to the last sample;
   bridge_state's sample and commands-applied counters), or more than
   ``--max-missing-percent`` (1) of the experiment's samples are missing from the record;
-* ``--timeout`` passes first (default 60 s + 1.5 x the duration, 8 x in lockstep).
+* ``--timeout`` passes first (default 120 s + 1.5 x the duration, 8 x in lockstep).
 
 SIGINT/SIGTERM to the bringup stops the stack the same way, writes the report
 (``error``: "interrupted (SIGINT)") and exits 130 (143 for SIGTERM).  A bridge that
@@ -79,6 +79,9 @@ MAX_MISSING_PERCENT = 1.0
 STALL_LIMIT_S = 10.0
 #: seconds in the bridge's ``timeout`` state (no command applied) that end the run
 TIMEOUT_LIMIT_S = 2.0
+#: the default --timeout is this + 1.5 x the duration (8 x in lockstep): the four nodes'
+#: start-up took up to 60 s on this 2-core VM when other sessions loaded it (load 15)
+START_UP_ALLOWANCE_S = 120.0
 #: seconds a disabled bridge waits before the bringup says that it waits for ``enable``
 DISABLED_NOTICE_S = 2.0
 #: exit codes of an interrupted run
@@ -258,7 +261,7 @@ def run_stack(robot: str, controller: str, mode: str, duration: float, out: str,
     recorder = Recorder(desc.model, duration, reliable=(mode == "lockstep"), namespace=f"/{robot}")
     executor = make_executor()
     executor.add_node(recorder)
-    timeout = timeout if timeout is not None else 60.0 + (duration * (8.0 if mode == "lockstep" else 1.5))
+    timeout = timeout if timeout is not None else START_UP_ALLOWANCE_S + duration * (8.0 if mode == "lockstep" else 1.5)
     outcome = Outcome()
     finished = rclpy.task.Future()
     t0 = time.monotonic()
@@ -463,7 +466,7 @@ def main(argv=None, default_robot: str = "fivebar") -> int:
     ap.add_argument("--enable", action="store_true",
                     help="call the bridge's enable service once it is up (the hardware backend starts disabled)")
     ap.add_argument("--timeout", type=float, default=None, help="seconds for the whole run, waiting for an "
-                    "enable included (default 60 + 1.5 x the duration, 8 x in lockstep)")
+                    "enable included (default 120 + 1.5 x the duration, 8 x in lockstep)")
     ap.add_argument("--min-applied-percent", type=float, default=MIN_APPLIED_PERCENT,
                     help="fail below this share of sample periods with a fresh command applied")
     ap.add_argument("--max-missing-percent", type=float, default=MAX_MISSING_PERCENT,
