@@ -3,7 +3,7 @@
 
     python benchmarks/bench_soak.py --minutes 10 [--robot fivebar] [--controller adaptive]
                                     [--stress 2] [--rss-period 5] [--param NODE:NAME:=VALUE]
-                                    [--out soak.json]
+                                    [--out soak.json] [--keep DIR]
 
 Runs the bringup (``stack_bringup.bringup.run_stack``: the bridge with the emulated
 hardware, forward kinematics, trajectory, controller, each its own process) in realtime
@@ -42,7 +42,8 @@ from ros_plumbing.rt import cpu_jiffies, steal_percent
 from stack_bringup.bringup import NODES, run_stack
 
 PAGE_KB = os.sysconf("SC_PAGE_SIZE") // 1024
-BRIDGE_KEYS = ("samples", "commands_applied", "missed_deadlines", "skipped_samples", "timeouts", "resumes",
+BRIDGE_KEYS = ("samples", "commands_received", "commands_applied", "commands_rejected", "rejected_stale",
+               "commands_ignored_state", "missed_deadlines", "skipped_samples", "timeouts", "resumes",
                "feedback_missing", "faults", "device_watchdog_trips", "loop_period_p99_us", "loop_period_max_us",
                "command_age_p50_us", "command_age_p99_us", "stalls_over_20ms", "stall_histogram_ms",
                "stall_1", "stall_2", "stall_3", "stall_4", "stall_5", "gc_collections", "gc_max_ms",
@@ -100,14 +101,15 @@ class RssSampler(threading.Thread):
         self._halt.set()
         self.join(5)
 
-    def summary(self) -> dict:
+    def summary(self, until_s: float) -> dict:
+        """First, last, max and the growth per minute from the first minute or fifth of the
+        run (whichever is later: start-up is over) to ``until_s`` (the stop: the report
+        that follows allocates)."""
         out = {}
         for name, s in self.samples.items():
             rss = [v for _, v in s]
-            # growth once the processes are up and running: after the first minute or the
-            # first fifth of the run, whichever is later
-            skip = max(60.0, 0.2 * (s[-1][0] - s[0][0]))
-            later = [(t, v) for t, v in s if t >= s[0][0] + skip]
+            skip = max(60.0, 0.2 * (until_s - s[0][0]))
+            later = [(t, v) for t, v in s if s[0][0] + skip <= t <= until_s]
             growth = None
             if len(later) >= 2 and later[-1][0] > later[0][0]:
                 growth = round((later[-1][1] - later[0][1]) / ((later[-1][0] - later[0][0]) / 60.0), 2)
@@ -143,6 +145,7 @@ def main(argv=None) -> int:
     ap.add_argument("--rss-period", type=float, default=5.0, help="seconds between memory samples")
     ap.add_argument("--param", action="append", default=[], metavar="NODE:NAME:=VALUE")
     ap.add_argument("--out", default=None, help="also write the JSON here")
+    ap.add_argument("--keep", default=None, help="keep the bringup's report and node logs in this directory")
     args = ap.parse_args(argv)
     if args.minutes <= 0 or args.stress < 0 or args.rss_period <= 0:
         ap.error("--minutes and --rss-period must be > 0, --stress >= 0")
@@ -162,8 +165,8 @@ def main(argv=None) -> int:
     try:
         sampler.start()
         with tempfile.TemporaryDirectory() as tmp:
-            doc = run_stack(args.robot, args.controller, "realtime", 60.0 * args.minutes, os.path.join(tmp, "run"),
-                            extra=extra, plots=False)
+            doc = run_stack(args.robot, args.controller, "realtime", 60.0 * args.minutes,
+                            args.keep or os.path.join(tmp, "run"), extra=extra, plots=False)
     finally:
         sampler.stop()
         for p in hogs:
@@ -183,7 +186,7 @@ def main(argv=None) -> int:
         "missing_samples": doc["control"].get("missing_samples"),
         "bridge": {k: bridge[k] for k in BRIDGE_KEYS if k in bridge},
         "rms_error_mm": m["rms_error_mm"], "max_error_mm": m["max_error_mm"],
-        "rss": sampler.summary(), "processes": doc["ros"]["processes"],
+        "rss": sampler.summary(doc["ros"]["wall_time_s"]), "processes": doc["ros"]["processes"],
         "cpu_percent_running": doc["ros"]["cpu_percent_running"],
     })
     text = json.dumps(out, indent=2)

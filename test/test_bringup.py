@@ -15,6 +15,12 @@ import pytest
 pytestmark = pytest.mark.slow
 
 
+def domain(offset: int) -> int:
+    """A ROS domain of this test process's own: other sessions on this machine run the same
+    tests (a fixed number would mix their stacks with these)."""
+    return 1 + (os.getpid() * 8 + offset) % 230
+
+
 def env(domain):
     e = dict(os.environ)
     e["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
@@ -91,7 +97,7 @@ def test_a_bridge_that_faults_at_start_ends_the_run_at_once_with_the_fault_named
     """Hardware backend, nobody on the bus: the bridge faults one second after it starts.
     The bringup stops the stack at once (not after its 60 s duration), exits 1, names
     the fault; its own rcl never sees the --param arguments (no remap-rule warning)."""
-    b = Bringup(tmp_path, 61, "--backend", "hardware", "--param", "bridge:can.interface:=virtual",
+    b = Bringup(tmp_path, domain(0), "--backend", "hardware", "--param", "bridge:can.interface:=virtual",
                 "--param", "bridge:can.channel:=nobody-here", duration=60.0, mode="realtime")
     code = b.finish()
     doc = b.doc
@@ -105,7 +111,7 @@ def test_a_bridge_that_faults_at_start_ends_the_run_at_once_with_the_fault_named
 
 
 def test_a_node_killed_mid_run_fails_the_run_naming_it(tmp_path):
-    b = Bringup(tmp_path, 62)
+    b = Bringup(tmp_path, domain(1))
     wait_until_recording(b)
     os.kill(b.child("pose_control.controller_node"), signal.SIGKILL)
     code = b.finish()
@@ -117,7 +123,7 @@ def test_a_node_killed_mid_run_fails_the_run_naming_it(tmp_path):
 
 @pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
 def test_a_signal_to_the_bringup_stops_the_stack_writes_the_report_and_fails(tmp_path, sig, code):
-    b = Bringup(tmp_path, 63 + (sig == signal.SIGTERM))
+    b = Bringup(tmp_path, domain(2 + (sig == signal.SIGTERM)))
     wait_until_recording(b)
     b.proc.send_signal(sig)
     assert b.finish(timeout=60) == code
@@ -132,7 +138,7 @@ def test_a_signal_to_the_bringup_stops_the_stack_writes_the_report_and_fails(tmp
 def test_a_disabled_bridge_is_reported_and_waited_for_until_the_timeout(tmp_path):
     """auto_enable:=false (as the hardware backend starts): within seconds the bringup
     says what the bridge waits for, waits, and at --timeout fails saying why."""
-    b = Bringup(tmp_path, 65, "--param", "bridge:auto_enable:=false", "--timeout", "25", duration=1.0)
+    b = Bringup(tmp_path, domain(4), "--param", "bridge:auto_enable:=false", "--timeout", "25", duration=1.0)
     t_said = b.wait_for_line("waits for `ros2 service call /fivebar/enable std_srvs/srv/Trigger`", 60)
     assert b.finish() == 1
     print(f"said it after {t_said:.1f} s; the run ended after {b.wall:.1f} s: {b.doc['error']}")
@@ -142,10 +148,37 @@ def test_a_disabled_bridge_is_reported_and_waited_for_until_the_timeout(tmp_path
 
 
 def test_enable_calls_the_bridges_enable_service_and_the_run_succeeds(tmp_path):
-    b = Bringup(tmp_path, 66, "--param", "bridge:auto_enable:=false", "--enable", duration=1.0)
+    b = Bringup(tmp_path, domain(5), "--param", "bridge:auto_enable:=false", "--enable", duration=1.0)
     assert b.finish() == 0, (b.doc.get("error"), b.stderr()[-3000:])
     c = b.doc["control"]
     assert b.doc["ok"] is True and b.doc["error"] is None
     assert c["enable"].startswith("called by the bringup (--enable): enabled (was disabled)"), c["enable"]
     assert c["applied_percent"] >= 99.0 and c["missing_samples"] == 0
     assert c["bridge_state"]["state"] == "enabled" and c["bridge_state"]["epoch"] == 1
+
+
+def test_another_stack_in_the_same_domain_fails_the_run(tmp_path):
+    """A second emulated bridge's bridge_state in the run's ROS domain (as when another
+    session runs the same test in the same domain): the figures would mix, so the run fails
+    and says so, instead of reporting the other stack's state as its own."""
+    import rclpy
+    from rclpy.node import Node
+
+    from ros_plumbing import bridge_state
+
+    d = domain(6)
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=d)
+    try:
+        node = Node("other_bridge", namespace="/fivebar", context=ctx)
+        pub = node.create_publisher(bridge_state.DiagnosticStatus, bridge_state.TOPIC, bridge_state.qos())
+        pub.publish(bridge_state.encode(bridge_state.BridgeState("enabled", "enabled"), "/fivebar/hw_bridge",
+                                        "sim (in-process link hw_bridge-sim-1-0)"))
+        b = Bringup(tmp_path, d, duration=5.0)
+        code = b.finish()
+        node.destroy_node()
+    finally:
+        ctx.try_shutdown()
+    assert code == 1
+    assert b.doc["error"].startswith(f"another stack publishes in this ROS domain (ROS_DOMAIN_ID={d})"), \
+        b.doc["error"]

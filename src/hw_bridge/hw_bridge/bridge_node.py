@@ -45,7 +45,7 @@ from robot_models.signal_chain import SignalChain
 from ros_plumbing import bridge_state
 from ros_plumbing.cdr import JointStateWriter, locate_float64_multiarray
 from ros_plumbing.messages import STAMP_WORDS, Rejection, check_stamp, check_words, effort_codec, joint_state
-from ros_plumbing.node_main import NodeConfigError, run, stream_qos
+from ros_plumbing.node_main import NodeConfigError, freeze_start_up_objects, run, stream_qos
 from ros_plumbing.parameters import declare
 from ros_plumbing.rt import raise_other_threads
 from ros_plumbing.stalls import flat as stall_values
@@ -321,6 +321,9 @@ class BridgeNode(Node):
             if self.executor_scheduling.startswith("normal (") or "failed" in self.executor_scheduling:
                 self.get_logger().warning(f"executor_priority: {self.executor_scheduling}; expect more "
                                           "missed deadlines on a busy machine")
+            # no full collection of the start-up objects once the loop runs (130-600 ms on a
+            # busy VM: over the DAQ's 100 ms watchdog): collected and frozen now
+            freeze_start_up_objects(collect=True)
         self.core.start()
 
     def open_sim_bus(self) -> Transport:

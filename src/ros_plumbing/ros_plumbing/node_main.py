@@ -78,15 +78,24 @@ def make_executor():
     return SingleThreadedExecutor()  # pragma: no cover
 
 
+def freeze_start_up_objects(collect: bool = False) -> bool:
+    """``gc.freeze()`` (after a ``gc.collect()`` with ``collect``, which only a process
+    whose loop does not run yet can afford): the objects that exist now are never
+    scanned again.  ``ROS_PLUMBING_GC_FREEZE=0`` in the environment leaves the collector
+    as Python has it (only to measure what the freeze buys: docs/PERFORMANCE.md).
+    Returns whether it froze."""
+    if os.environ.get("ROS_PLUMBING_GC_FREEZE", "1") == "0":
+        return False
+    if collect:
+        gc.collect()
+    gc.freeze()
+    return True
+
+
 def end_of_start_up(node=None) -> float:
     """Freeze the objects of start-up out of the garbage collector's reach and count
-    numba compilations from now on as mid-run; returns the process's age (s).
-
-    ``ROS_PLUMBING_GC_FREEZE=0`` in the environment leaves the collector as Python has it
-    (only to measure what the freeze buys: docs/PERFORMANCE.md)."""
-    freeze = os.environ.get("ROS_PLUMBING_GC_FREEZE", "1") != "0"
-    if freeze:
-        gc.freeze()
+    numba compilations from now on as mid-run; returns the process's age (s)."""
+    freeze = freeze_start_up_objects()
     stalls.activity().mark_started(frozen=freeze)
     age = stalls.process_age_s()
     if node is not None:

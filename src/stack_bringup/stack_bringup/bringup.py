@@ -21,6 +21,8 @@ The run **fails** (exit code 1, ``"ok": false``, the reason in ``error``) when
   command applied) for ``TIMEOUT_LIMIT_S``: the bringup stops the stack at once
   (within ~1-2 s) and writes the report with what it has;
 * no new sample is recorded for ``STALL_LIMIT_S`` once the experiment started;
+* another stack's emulated bridge publishes in the same ROS domain (its figures would
+  mix with this run's);
 * the bridge applied a fresh command in fewer than ``--min-applied-percent`` (99) of
   the sample periods of the experiment (from the loop closing to the last sample;
   bridge_state's sample and commands-applied counters), or more than
@@ -162,7 +164,7 @@ class Stack:
         how = f"killed by {signal.Signals(-code).name}" if code < 0 else f"exit code {code}"
         return f"the {name} process exited during the run ({how})"
 
-    def stop(self, timeout: float = 10.0) -> dict[str, int]:
+    def stop(self, timeout: float = 20.0) -> dict[str, int]:
         """SIGINT to the three nodes at once, then to the bridge (whose shutdown zeroes the
         output); a process still running after ``timeout`` s is killed (code -9)."""
         codes = {}
@@ -304,6 +306,11 @@ def run_stack(robot: str, controller: str, mode: str, duration: float, out: str,
             if dead:
                 outcome.fail(stack.exited(dead[0]))
                 break
+            if recorder.foreign:
+                outcome.fail(f"another stack publishes in this ROS domain (ROS_DOMAIN_ID="
+                             f"{os.environ.get('ROS_DOMAIN_ID', '0')}): bridge_state of "
+                             f"{sorted(recorder.foreign)[0]}; give this run a domain of its own")
+                break
             s = recorder.state
             if s is not None and s.state in ("fault", "estop"):
                 outcome.fail(f"bridge {s.state}: {s.reason}")
@@ -349,6 +356,7 @@ def run_stack(robot: str, controller: str, mode: str, duration: float, out: str,
                 outcome.fail(why)
         else:
             stack.start(START_ORDER[-1])
+            recorder.bridge_pid = stack.procs[START_ORDER[-1]].pid
             threading.Thread(target=monitor, daemon=True).start()
             while not finished.done():
                 executor.spin_until_future_complete(finished, timeout_sec=0.1)

@@ -11,7 +11,10 @@ From ``bridge_state`` the recorder keeps every change of state (with its time), 
 first state in which the loop was closed (``closed``: the bridge's sample counter and
 commands-applied counter at that instant) and the latest state, so that the bringup
 can tell how many of the experiment's samples had a fresh command applied
-(:meth:`Recorder.applied`), and whether the bridge faulted or was stopped.
+(:meth:`Recorder.applied`), and whether the bridge faulted or was stopped.  The
+bridge_state of an emulated bridge that is not this run's (another stack in the same
+ROS domain, told apart by the pid in its ``hardware_id``) is not taken: it is kept in
+``foreign``, and the bringup fails the run.
 """
 from __future__ import annotations
 
@@ -57,6 +60,11 @@ class Recorder(Node):
         self.closed: bridge_state.BridgeState | None = None   # first state with the loop closed
         self.at_done: bridge_state.BridgeState | None = None  # the state when the last sample was recorded
         self.t_created = time.monotonic()
+        # the pid of this run's bridge process (set by the bringup when it starts it): an
+        # emulated bridge names its in-process link after its pid (hardware_id), so the
+        # bridge_state of another stack in the same ROS domain can be told apart
+        self.bridge_pid: int | None = None
+        self.foreign: set[str] = set()
         self.create_subscription(Float64MultiArray, "controller_state", self.on_state,
                                  QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000,
                                             reliability=ReliabilityPolicy.RELIABLE), raw=True)
@@ -107,6 +115,10 @@ class Recorder(Node):
 
     # ------------------------------------------------------------ bridge_state
     def on_bridge_state(self, msg):
+        hw = msg.hardware_id
+        if "hw_bridge-sim-" in hw and (self.bridge_pid is None or f"hw_bridge-sim-{self.bridge_pid}-" not in hw):
+            self.foreign.add(hw)
+            return
         s, why = bridge_state.decode(msg)
         if s is None:
             self.get_logger().warning(why)
