@@ -21,14 +21,6 @@ def domain(offset: int) -> int:
     return 1 + (os.getpid() * 8 + offset) % 230
 
 
-def env(domain):
-    e = dict(os.environ)
-    e["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    e["ROS_DOMAIN_ID"] = str(domain)
-    e["PYTHONUNBUFFERED"] = "1"
-    return e
-
-
 class Bringup:
     """The bringup as a process; its stderr is read as it comes (with arrival times)."""
 
@@ -37,7 +29,9 @@ class Bringup:
         cmd = [sys.executable, "-m", "stack_bringup.bringup", "--robot", "fivebar", "--mode", mode,
                "--duration", str(duration), "--out", str(self.out), "--no-plots", *args]
         self.t0 = time.monotonic()
-        self.proc = subprocess.Popen(cmd, env=env(domain), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        # discovery stays on this machine (conftest.py), in the test's own domain
+        self.proc = subprocess.Popen(cmd, env=dict(os.environ, ROS_DOMAIN_ID=str(domain)), stdout=subprocess.PIPE,
+                                     stderr=subprocess.PIPE, text=True)
         self.err: list[tuple[float, str]] = []
         self._reader = threading.Thread(target=self._read, daemon=True)
         self._reader.start()

@@ -147,12 +147,7 @@ def run(node_factory, args=None) -> int:
         name = "node"
         if node is not None:
             name = node.get_name()
-            try:
-                on_shutdown = getattr(node, "on_shutdown", None)
-                if on_shutdown is not None:
-                    on_shutdown()
-            finally:
-                node.destroy_node()
+            shut_down(node)
         for s, h in previous.items():
             signal.signal(s, h)
         rclpy.try_shutdown()
@@ -162,6 +157,16 @@ def run(node_factory, args=None) -> int:
         print(stop.result(), file=sys.stderr)
         exit_code = 1
     return exit_code
+
+
+def shut_down(node) -> None:
+    """The node's ``on_shutdown()`` (the bridge zeroes its output there), then destroy it."""
+    try:
+        on_shutdown = getattr(node, "on_shutdown", None)
+        if on_shutdown is not None:
+            on_shutdown()
+    finally:
+        node.destroy_node()
 
 
 def stop_from_thread(node, result=True):

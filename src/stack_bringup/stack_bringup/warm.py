@@ -45,6 +45,7 @@ def warm_robot(robot: str) -> dict:
     from pose_control.forward_kinematics_node import ForwardKinematicsNode
     from pose_control.trajectory_node import TrajectoryNode
     from robot_models.controllers import CONTROLLER_ORDER
+    from ros_plumbing.node_main import shut_down
     from ros_plumbing.stalls import activity
 
     proc = activity()
@@ -58,13 +59,7 @@ def warm_robot(robot: str) -> dict:
             args += ["-p", p]
         rclpy.init(args=args)
         try:
-            node = factory()
-            try:
-                on_shutdown = getattr(node, "on_shutdown", None)
-                if on_shutdown is not None:
-                    on_shutdown()
-            finally:
-                node.destroy_node()
+            shut_down(factory())
             built.append(name)
         finally:
             rclpy.try_shutdown()
