@@ -345,34 +345,37 @@ def run_stack(robot: str, controller: str, mode: str, duration: float, out: str,
             finished.set_result(True)
 
     try:
-        for name in START_ORDER[:-1]:
-            stack.start(name)
-        # the bridge last, once the recorder is matched with the controller's state stream:
-        # a volatile stream gives a late subscriber nothing of what was sent before, and a
-        # record that starts late would silently be a different run
-        why = wait_for_publisher(recorder, "controller_state", stack, timeout=60.0, stop=finished.done)
-        if why:
-            if why != "stopped":
-                outcome.fail(why)
-        else:
-            stack.start(START_ORDER[-1])
-            recorder.bridge_pid = stack.procs[START_ORDER[-1]].pid
-            threading.Thread(target=monitor, daemon=True).start()
-            while not finished.done():
-                executor.spin_until_future_complete(finished, timeout_sec=0.1)
-        outcome.finish()
+        try:
+            for name in START_ORDER[:-1]:
+                stack.start(name)
+            # the bridge last, once the recorder is matched with the controller's state stream:
+            # a volatile stream gives a late subscriber nothing of what was sent before, and a
+            # record that starts late would silently be a different run
+            why = wait_for_publisher(recorder, "controller_state", stack, timeout=60.0, stop=finished.done)
+            if why:
+                if why != "stopped":
+                    outcome.fail(why)
+            else:
+                stack.start(START_ORDER[-1])
+                recorder.bridge_pid = stack.procs[START_ORDER[-1]].pid
+                threading.Thread(target=monitor, daemon=True).start()
+                while not finished.done():
+                    executor.spin_until_future_complete(finished, timeout_sec=0.1)
+            outcome.finish()
+        finally:
+            wall = time.monotonic() - t0
+            t_stop = time.monotonic()
+            codes = stack.stop()
+            stop_s = time.monotonic() - t_stop
+            executor.shutdown(timeout_sec=1.0)
+            recorder.destroy_node()
+            rclpy.try_shutdown()
+        return _report(robot, controller, mode, backend, desc, out, stack, recorder, outcome, codes, wall, stop_s,
+                       notes, plots, min_applied_percent, max_missing_percent)
     finally:
-        wall = time.monotonic() - t0
-        t_stop = time.monotonic()
-        codes = stack.stop()
-        stop_s = time.monotonic() - t_stop
-        executor.shutdown(timeout_sec=1.0)
-        recorder.destroy_node()
-        rclpy.try_shutdown()
+        # restored only once the report is written: a second signal meanwhile changes nothing
         for s, h in previous.items():
             signal.signal(s, h)
-    return _report(robot, controller, mode, backend, desc, out, stack, recorder, outcome, codes, wall, stop_s,
-                   notes, plots, min_applied_percent, max_missing_percent)
 
 
 def _report(robot, controller, mode, backend, desc, out, stack, recorder, outcome, codes, wall, stop_s, notes,
