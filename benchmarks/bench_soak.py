@@ -15,6 +15,8 @@ for ``--minutes`` on the robot's trajectory (repeated for as long as the run las
   was e-stopped and zeroed the output - why), ``plant failure`` (the emulated robot left
   the configurations its model can continue from: control was lost) or ``not kept`` (the
   bringup's reason), on stderr in one plain sentence too;
+* the samples missing from the record and their runs (how many, how long: a pause costs
+  one long run, a process that cannot keep up many short ones);
 * the bridge's counters and ``bridge_state`` at the end, missed deadlines, timeouts,
   skipped samples, the loop-gap histogram and the longest gaps with their causes
   (ros_plumbing.stalls), each process's start-up, compilations and collections;
@@ -184,6 +186,7 @@ def main(argv=None) -> int:
         "state_changes": len(doc["control"].get("state_history", [])),
         "applied_percent": doc["control"].get("applied_percent"),
         "missing_samples": doc["control"].get("missing_samples"),
+        "missing_runs": doc["control"].get("missing_runs"),
         "bridge": {k: bridge[k] for k in BRIDGE_KEYS if k in bridge},
         "rms_error_mm": m["rms_error_mm"], "max_error_mm": m["max_error_mm"],
         "rss": sampler.summary(doc["ros"]["wall_time_s"]), "processes": doc["ros"]["processes"],

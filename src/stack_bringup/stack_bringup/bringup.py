@@ -396,7 +396,8 @@ def _report(robot, controller, mode, backend, desc, out, stack, recorder, outcom
                "state_history": recorder.state_history[:40], "enable": notes["enable"],
                "min_applied_percent": min_applied_percent, "max_missing_percent": max_missing_percent,
                "experiment_samples": recorder.N, "missing_samples": missing,
-               "missing_percent": round(100.0 * missing / recorder.N, 3), "before_enable": recorder.before_enable,
+               "missing_percent": round(100.0 * missing / recorder.N, 3), "missing_runs": recorder.gaps(),
+               "before_enable": recorder.before_enable,
                **(applied or {"samples": 0, "commands_applied": 0, "applied_percent": None}),
                "bridge": {k: bridge[k] for k in BRIDGE_FIGURES if k in bridge}}
     if outcome.status == "ok":

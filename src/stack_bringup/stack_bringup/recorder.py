@@ -157,6 +157,10 @@ class Recorder(Node):
             self.diagnostics[st.name]["_message"] = st.message
             self.diag_levels[st.name] = st.level[0] if isinstance(st.level, bytes) else int(st.level)
 
+    def gaps(self) -> dict:
+        """:func:`missing_runs` of the record up to the last sample received."""
+        return missing_runs(~np.isnan(self.cstate[: self.last_sample + 1, 0]))
+
     def record(self, chain=None):
         """(RunRecord, missing samples) of what was received.
 
@@ -179,3 +183,18 @@ class Recorder(Node):
         if self.internal:
             rec.internal["theta_hat"] = np.array(self.internal)
         return rec, missing
+
+
+def missing_runs(have) -> dict:
+    """The runs of consecutive samples missing from a record (``have``: one bool per
+    sample): how many, the longest, the samples in them and how many runs of each length.
+    A pause of the machine costs one run as long as the pause; a process that cannot keep
+    up costs many runs of one or two samples."""
+    labels, edges = ("1", "2-5", "6-20", "21-100", ">100"), (1, 2, 6, 21, 101)
+    hist = dict.fromkeys(labels, 0)
+    miss = np.concatenate(([0], (~np.asarray(have, dtype=bool)).astype(np.int8), [0]))
+    d = np.diff(miss)
+    runs = (np.flatnonzero(d == -1) - np.flatnonzero(d == 1)).tolist()
+    for r in runs:
+        hist[labels[int(np.searchsorted(edges, r, side="right")) - 1]] += 1
+    return {"runs": len(runs), "longest": max(runs, default=0), "samples": int(sum(runs)), "histogram": hist}

@@ -1,0 +1,23 @@
+"""stack_bringup.recorder.missing_runs: what the samples missing from a record cost."""
+import numpy as np
+
+from stack_bringup.recorder import missing_runs
+
+
+def test_runs_of_missing_samples_are_counted_by_length():
+    have = np.ones(300, dtype=bool)
+    have[[1, 20]] = False             # two single samples
+    have[5:8] = False                 # 3
+    have[25:35] = False               # 10
+    have[100:130] = False             # 30: a pause of ~30 ms
+    have[150:290] = False             # 140
+    r = missing_runs(have)
+    assert r == {"runs": 6, "longest": 140, "samples": 2 + 3 + 10 + 30 + 140,
+                 "histogram": {"1": 2, "2-5": 1, "6-20": 1, "21-100": 1, ">100": 1}}
+
+
+def test_a_complete_record_and_an_empty_one():
+    assert missing_runs(np.ones(10, dtype=bool))["runs"] == 0
+    assert missing_runs(np.zeros(0, dtype=bool)) == {"runs": 0, "longest": 0, "samples": 0,
+                                                     "histogram": {"1": 0, "2-5": 0, "6-20": 0, "21-100": 0, ">100": 0}}
+    assert missing_runs([False, False, True])["longest"] == 2
