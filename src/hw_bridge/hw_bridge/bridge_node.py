@@ -56,9 +56,10 @@ from robot_models.simulation.signal_chain import SignalChain
 from ros_plumbing import bridge_state
 from ros_plumbing.cdr import JointStateWriter, locate_float64_multiarray
 from ros_plumbing.messages import STAMP_WORDS, Rejection, check_stamp, check_words, effort_codec, joint_state
-from ros_plumbing.node_main import NodeConfigError, run, stream_qos
+from ros_plumbing.node_main import NodeConfigError, freeze_start_up_objects, run, stream_qos
 from ros_plumbing.parameters import declare
 from ros_plumbing.rt import raise_other_threads
+from ros_plumbing.stalls import flat as stall_values
 from .bridge import FAULT, ESTOP, TIMEOUT, BridgeConfig, BridgeConfigError, BridgeCore
 from .device import DEFAULT_PEAK_TIME, DEFAULT_WATCHDOG, device_from_description
 from .protection import MechanismGuard
@@ -364,6 +365,9 @@ class BridgeNode(Node):
             if self.executor_scheduling.startswith("normal (") or "failed" in self.executor_scheduling:
                 self.get_logger().warning(f"executor_priority: {self.executor_scheduling}; expect more "
                                           "missed deadlines on a busy machine")
+            # no full collection of the start-up objects once the loop runs (130-600 ms on a
+            # busy VM: over the DAQ's 100 ms watchdog): collected and frozen now
+            freeze_start_up_objects(collect=True)
         self.core.start()
 
     def open_sim_bus(self) -> Transport:
@@ -605,7 +609,7 @@ def diagnostic_values(snap: dict) -> list[tuple[str, str]]:
         for q in ("p50", "p99", "max"):
             out.append((f"protection_check_{q}_us", f"{prot['cost_us'][q]:.1f}"))
     out.append(("interlocks", "; ".join(snap.get("interlocks", {}).values())))
-    return out
+    return out + stall_values(snap["stalls"])
 
 
 def main(args=None, default_robot: str = "fivebar") -> int:

@@ -8,10 +8,26 @@ it, and turns SIGINT/SIGTERM into a clean stop (``stop_signals``): the node's
 ``on_shutdown()`` runs (the bridge sends zero output there), the node is destroyed,
 rclpy shut down, and the process exits 0.  A node module run as a process installs
 ``stop_signals`` as its first statement, before its imports (which take seconds).
+
+The end of start-up (the node built, its executor made) is marked: ``gc.freeze()``
+moves every object that exists then (modules, the node, numba's dispatchers: ~140 000
+in a node) out of the collector's reach, so that a full collection later scans only
+what the run itself made (measured: ~37 ms before, ~0 ms after, in a process that
+imported the stack); numba compilations from there on are counted as mid-run
+(:mod:`ros_plumbing.stalls`: a kernel compiled on its first call stops the node for as
+long as that takes). At exit the process prints one line on stderr,
+``process-stats: {json}`` (:data:`PROCESS_STATS`): its start-up time, the compilations
+before and after the end of start-up and the garbage collections per generation with
+the longest; the bringup puts these lines in its report.
 """
 from __future__ import annotations
 
+import gc
+import json
+import os
+import signal
 import sys
+import time
 
 import rclpy
 import rclpy.task
@@ -19,12 +35,16 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
-from . import stop_signals
-
 try:  # present in Jazzy's rclpy
     from rclpy.experimental import EventsExecutor
 except ImportError:  # pragma: no cover
     EventsExecutor = None
+
+
+from . import stalls, stop_signals
+
+#: prefix of the one line each node process prints on stderr at exit (module docstring)
+PROCESS_STATS = "process-stats: "
 
 
 class NodeConfigError(ValueError):
@@ -61,6 +81,39 @@ def make_executor():
     return SingleThreadedExecutor()  # pragma: no cover
 
 
+def freeze_start_up_objects(collect: bool = False) -> bool:
+    """``gc.freeze()`` (after a ``gc.collect()`` with ``collect``, which only a process
+    whose loop does not run yet can afford): the objects that exist now are never
+    scanned again.  ``ROS_PLUMBING_GC_FREEZE=0`` in the environment leaves the collector
+    as Python has it (only to measure what the freeze buys: docs/PERFORMANCE.md).
+    Returns whether it froze."""
+    if os.environ.get("ROS_PLUMBING_GC_FREEZE", "1") == "0":
+        return False
+    if collect:
+        gc.collect()
+    gc.freeze()
+    return True
+
+
+def end_of_start_up(node=None) -> float:
+    """Freeze the objects of start-up out of the garbage collector's reach and count
+    numba compilations from now on as mid-run; returns the process's age (s)."""
+    freeze = freeze_start_up_objects()
+    stalls.activity().mark_started(frozen=freeze)
+    age = stalls.process_age_s()
+    if node is not None:
+        node.get_logger().info(f"started in {age:.1f} s ({stalls.activity().compiles} kernels compiled"
+                               f"{'' if freeze else ', gc.freeze() left out'})")
+    return age
+
+
+def process_stats(name: str, start_up_s: float | None) -> str:
+    """The ``process-stats:`` line (module docstring)."""
+    doc = {"node": name, "start_up_s": None if start_up_s is None else round(start_up_s, 2),
+           "run_s": round(stalls.process_age_s() - (start_up_s or 0.0), 1), **stalls.activity().summary()}
+    return PROCESS_STATS + json.dumps(doc)
+
+
 def run(node_factory, args=None) -> int:
     """Build, spin and cleanly stop one node; returns the process exit code.
 
@@ -68,6 +121,7 @@ def run(node_factory, args=None) -> int:
     never a KeyboardInterrupt inside a C++ callback) and rclpy installs no handler of
     its own; a signal received before or while the node is built ends the process with
     exit code 0 once it is built (nothing is spun)."""
+    stalls.activity()                   # garbage collections and compilations from here on
     stop_signals.install()
     stop = rclpy.task.Future()
 
@@ -83,6 +137,7 @@ def run(node_factory, args=None) -> int:
     node = None
     executor = None
     exit_code = 0
+    start_up_s = None
     try:
         node = node_factory()
         _apply_realtime_priority(node)
@@ -90,6 +145,7 @@ def run(node_factory, args=None) -> int:
         executor.add_node(node)
         # a node may end the run itself (e.g. a fixed duration) by completing this future
         node.stop_future = stop
+        start_up_s = end_of_start_up(node)
         # Spin in slices: while the main thread is inside the C++ EventsExecutor, Python
         # signal handlers do not run (measured: SIGINT is never seen), so return to the
         # interpreter every 0.1 s to let the handler complete the future.
@@ -101,25 +157,35 @@ def run(node_factory, args=None) -> int:
     except ExternalShutdownException:
         pass
     finally:
+        name = "node"
         try:
             if node is not None:
+                name = node.get_name()
                 try:
-                    on_shutdown = getattr(node, "on_shutdown", None)
-                    if on_shutdown is not None:
-                        on_shutdown()
-                finally:
                     if executor is not None:
                         executor.shutdown(timeout_sec=1.0)
-                    node.destroy_node()
+                finally:
+                    shut_down(node)
         finally:
             stop_signals.remove(_on_signal)
             rclpy.try_shutdown()
+        print(process_stats(name, start_up_s), file=sys.stderr, flush=True)
         # the handlers stay installed: a signal during the interpreter's exit raises nothing
     if exit_code == 0 and isinstance(stop.result() if stop.done() else None, str):
         # a node that completed the future with a message ended in error
         print(stop.result(), file=sys.stderr)
         exit_code = 1
     return exit_code
+
+
+def shut_down(node) -> None:
+    """The node's ``on_shutdown()`` (the bridge zeroes its output there), then destroy it."""
+    try:
+        on_shutdown = getattr(node, "on_shutdown", None)
+        if on_shutdown is not None:
+            on_shutdown()
+    finally:
+        node.destroy_node()
 
 
 def stop_from_thread(node, result=True):
