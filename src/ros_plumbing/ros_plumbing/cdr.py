@@ -152,6 +152,29 @@ def parse_float64_multiarray(raw: bytes):
     return data_offset, np.frombuffer(raw, dtype="<f8", count=count, offset=off)
 
 
+def header_stamp_ns(raw: bytes) -> int | None:
+    """The ``header.stamp`` (ns) of a little-endian CDR message whose first field is a
+    ``std_msgs/Header`` (``sensor_msgs/JointState``, ``diagnostic_msgs/DiagnosticArray``),
+    or None for another encoding or too few bytes."""
+    if len(raw) < 12 or raw[:2] != CDR_LE:
+        return None
+    sec, nsec = _STAMP.unpack_from(raw, 4)
+    return sec * 1_000_000_000 + nsec
+
+
+def float64_multiarray_stamp_ns(raw: bytes) -> int | None:
+    """The sample stamp (ns) in ``data[0:2]`` of a stamped ``Float64MultiArray``
+    (docs/INTERFACES.md), or None when the bytes are not one (see
+    :func:`parse_float64_multiarray`)."""
+    found = locate_float64_multiarray(raw)
+    if found is None or found[0] != 2 or found[1] < 2:     # data_offset = messages.STAMP_WORDS
+        return None
+    sec, nsec = struct.unpack_from("<2d", raw, found[2])
+    if not (0 <= sec < 2 ** 53 and 0 <= nsec < 1e9) or sec != int(sec) or nsec != int(nsec):
+        return None
+    return int(sec) * 1_000_000_000 + int(nsec)
+
+
 def locate_float64_multiarray(raw: bytes):
     """(data_offset, number of data words, byte offset of the first) of a little-endian
     CDR ``std_msgs/Float64MultiArray``, or None (see :func:`parse_float64_multiarray`)."""

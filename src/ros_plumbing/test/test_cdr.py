@@ -103,3 +103,24 @@ def test_joint_state_reader_reads_what_the_bridge_writes_and_refuses_the_rest():
     other = JointState(name=["q1", "q2"], position=[0.1, 0.2], velocity=[1.0], effort=[0.0, 0.0])
     assert JointStateReader(names).read(serialize_message(other)) is None  # wrong length arrays
     assert JointStateReader(names).read(b"\x00\x01\x00\x00" + b"\xff" * 40) is None
+
+
+def test_stamp_readers_read_the_sample_stamp_from_the_bytes():
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    from ros_plumbing.cdr import float64_multiarray_stamp_ns, header_stamp_ns
+    from ros_plumbing.messages import effort_codec
+
+    stamp = 1_700_000_123_456_789_012
+    js = JointState()
+    js.header.stamp.sec, js.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
+    arr = DiagnosticArray()
+    arr.header.stamp = js.header.stamp
+    assert header_stamp_ns(serialize_message(js)) == stamp
+    assert header_stamp_ns(serialize_message(arr)) == stamp
+    codec = effort_codec(["q1", "q2"], ["N*m", "N*m"])
+    assert float64_multiarray_stamp_ns(serialize_message(codec.encode(stamp, np.array([0.5, -0.5])))) == stamp
+    # not the stamped layout: no stamp (the caller uses the receive time)
+    assert float64_multiarray_stamp_ns(serialize_message(Float64MultiArray(data=[1.5, 2.0]))) is None
+    assert header_stamp_ns(b"\x01\x00\x00\x00" + bytes(12)) is None          # big-endian CDR
+    assert header_stamp_ns(b"\x00\x01") is None
