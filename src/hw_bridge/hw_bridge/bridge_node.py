@@ -45,7 +45,7 @@ from robot_models.signal_chain import SignalChain
 from ros_plumbing import bridge_state
 from ros_plumbing.cdr import JointStateWriter, locate_float64_multiarray
 from ros_plumbing.messages import STAMP_WORDS, Rejection, check_stamp, check_words, effort_codec, joint_state
-from ros_plumbing.node_main import NodeConfigError, run, stream_qos
+from ros_plumbing.node_main import LOCKSTEP_HISTORY, NodeConfigError, run, served_qos, stream_qos
 from ros_plumbing.parameters import declare
 from ros_plumbing.rt import raise_other_threads
 from .bridge import FAULT, ESTOP, TIMEOUT, BridgeConfig, BridgeConfigError, BridgeCore
@@ -124,8 +124,9 @@ class BridgeNode(Node):
         loss_limit = self._declare("feedback_loss_limit", _T.INTEGER, "This many samples in a row without "
                                    "feedback from the DAQ -> fault (default: 10 for hardware, 100 for sim, "
                                    "where a busy PC is no hazard)", lo=1, hi=100000)
-        qos_reliable = self._declare("qos_reliable", _T.BOOL, "Reliable QoS for joint_states/effort_command "
-                                     "(default: best effort in realtime, reliable in lockstep)")
+        qos_reliable = self._declare("qos_reliable", _T.BOOL, "Reliable QoS for the effort_command subscription "
+                                     "(default: best effort in realtime, reliable in lockstep; joint_states "
+                                     "is published reliable, which serves both kinds of subscriber)")
         diag_rate = self._declare("diagnostics_rate", 2.0, "/diagnostics publication rate [Hz]", lo=0.1, hi=50.0)
         prio = self._declare("realtime_priority", _T.INTEGER, "SCHED_FIFO priority of the 1 kHz loop thread "
                              "(and of the emulator's with sim.inline:=false), as ros2_control does; needs "
@@ -279,7 +280,9 @@ class BridgeNode(Node):
         # -------------------------------------------------------- ROS side
         qos = stream_qos(self.reliable)
         self._codec = effort_codec(names, model.effort_units)
-        self._js_pub = self.create_publisher(JointState, "joint_states", qos)
+        # reliable: best-effort and reliable subscribers are both served (ros_plumbing.node_main.served_qos)
+        self._js_pub = self.create_publisher(JointState, "joint_states",
+                                             served_qos(LOCKSTEP_HISTORY if self.lockstep else 0))
         # the 1 kHz messages in their serialized form (ros_plumbing.cdr), where the
         # middleware's encoding is the one the writer checked; message objects otherwise
         self._js_writer = JointStateWriter(names)

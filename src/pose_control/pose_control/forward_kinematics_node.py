@@ -21,7 +21,7 @@ from ros_plumbing import diagnostics as diag
 from ros_plumbing import parameters as params
 from ros_plumbing.messages import JointStateInput, joint_state, pose_codec
 from ros_plumbing.stats import RollingStats
-from ros_plumbing.node_main import run, stream_qos
+from ros_plumbing.node_main import run, served_qos, stream_qos
 
 
 class ForwardKinematicsNode(Node):
@@ -49,7 +49,8 @@ class ForwardKinematicsNode(Node):
         self.throttle = diag.Throttle()
         qos = stream_qos(reliable)
         self.pose_pub = self.create_publisher(Float64MultiArray, "pose", qos)
-        self.config_pub = self.create_publisher(JointState, "configuration", qos)
+        # reliable: robot_state_publisher and default-QoS subscribers are served too
+        self.config_pub = self.create_publisher(JointState, "configuration", served_qos())
         self.js_in = JointStateInput(m.joint_names)
         # raw: the bytes are read in place (ros_plumbing.cdr), rclpy's message objects cost ~10x
         self.sub = self.create_subscription(JointState, "joint_states", self.on_joint_states, qos, raw=True)

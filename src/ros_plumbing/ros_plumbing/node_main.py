@@ -15,7 +15,7 @@ import sys
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 try:  # present in Jazzy's rclpy
     from rclpy.experimental import EventsExecutor
@@ -34,6 +34,29 @@ def stream_qos(reliable: bool, depth: int = 1) -> QoSProfile:
     ahead, so two references can be queued at once."""
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
                       reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT)
+
+
+#: lockstep: this many of the newest joint_states a late-joining transient-local subscriber
+#: (a recorder that matched the bridge after the stack did) still receives
+LOCKSTEP_HISTORY = 2000
+
+
+def served_qos(history: int = 0) -> QoSProfile:
+    """QoS of a published stream that subscribers outside the stack read too (``joint_states``,
+    ``configuration``): reliable keep-last 1.  A reliable writer serves best-effort readers
+    (the stack's own subscriptions in realtime) and reliable ones (robot_state_publisher,
+    ``ros2 topic echo --qos-reliability reliable``, default-QoS scripts) alike, where a
+    best-effort writer serves only the former; with keep-last 1 a slow reader costs the
+    writer no queue (INTERFACES.md; the cost at 1 kHz: PERFORMANCE.md).
+
+    ``history`` > 0: transient local, keep-last ``history``, so that a subscriber asking for
+    transient local gets the last ``history`` samples when it matches (the bridge's
+    joint_states in lockstep: a recorder that matched the bridge after the stack's nodes
+    still records the run from its first sample); volatile subscribers are served as before."""
+    if history <= 0:
+        return stream_qos(True, 1)
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=int(history), reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 def _apply_realtime_priority(node) -> None:
