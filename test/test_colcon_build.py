@@ -19,7 +19,7 @@ PACKAGES = ["robot_models", "ros_plumbing", "pose_control", "hw_bridge", "stack_
 EXECUTABLES = {
     "robot_models": ["simulate"],
     "pose_control": ["trajectory", "forward_kinematics", "controller"],
-    "stack_bringup": ["bringup"],
+    "stack_bringup": ["bringup", "record", "report"],
     "hw_bridge": ["bridge", "sim_device"],
     "fivebar_control": ["trajectory", "forward_kinematics", "controller", "bridge", "sim_device", "bringup"],
     "hexapod_control": ["trajectory", "forward_kinematics", "controller", "bridge", "sim_device", "bringup"],
@@ -90,3 +90,29 @@ def test_node_executables_start_from_the_install_and_stop_cleanly(install, exe):
         out, _ = proc.communicate()
     assert alive, f"{exe} exited early:\n{out[-2000:]}"
     assert proc.returncode == 0, f"{exe} exit code {proc.returncode}:\n{out[-2000:]}"
+
+
+def test_record_from_the_install_writes_a_bag_on_sigint(install, tmp_path):
+    """`ros2 run stack_bringup record` from the install: the message definitions are found
+    with the install's environment (AMENT_PREFIX_PATH of this workspace only), and SIGINT
+    closes the file."""
+    from mcap.reader import make_reader
+
+    env = _install_env(install)
+    out = tmp_path / "empty.mcap"
+    proc = subprocess.Popen([str(install / "stack_bringup" / "lib" / "stack_bringup" / "record"), "--ros-args",
+                             "-r", "__ns:=/colcon_test", "-p", f"output:={out}"], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    time.sleep(6.0)
+    proc.send_signal(signal.SIGINT)
+    try:
+        log, _ = proc.communicate(timeout=20)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        log, _ = proc.communicate()
+    assert proc.returncode == 0, log[-2000:]
+    with open(out, "rb") as fh:
+        summary = make_reader(fh).get_summary()
+    topics = {c.topic for c in summary.channels.values()}
+    assert {"/colcon_test/joint_states", "/colcon_test/controller_state", "/diagnostics"} <= topics
+    assert all(s.data and s.encoding == "ros2msg" for s in summary.schemas.values())

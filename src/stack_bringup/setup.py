@@ -14,11 +14,13 @@ setup(
     zip_safe=False,
     maintainer="Pose-control maintainers",
     maintainer_email="maintainers@parallel-robots.example.org",
-    description="Bringup of the pose-space control stack: the nodes as separate processes, the recorder, "
-                "the report, the launch description.",
+    description="Bringup of the pose-space control stack: the nodes as separate processes, the MCAP "
+                "recorder, the report of a recording, the launch description.",
     license="Apache-2.0",
     extras_require={"test": ["pytest"]},
     entry_points={"console_scripts": [
         "bringup = stack_bringup.bringup:main",
+        "record = stack_bringup.record:main",
+        "report = stack_bringup.report:main",
     ]},
 )

@@ -6,9 +6,14 @@
 starts ``hw_bridge`` (``--backend sim``: the emulated DAQ, amplifiers and robot; or
 ``--backend hardware`` with ``--bridge-param can.interface:=socketcan`` ...), the
 ``forward_kinematics``, ``trajectory`` and ``controller`` nodes, each its own process
-in the robot's namespace; records ``controller_state`` and ``/diagnostics`` until the trajectory's last sample; stops the nodes with SIGINT (the
+in the robot's namespace; records every topic of the stack into ``run.mcap`` in the
+output directory (a rosbag2 MCAP file: ``ros2 bag info``, Foxglove, PlotJuggler;
+``--no-record``: only what the report needs, in memory) until the trajectory's last
+sample; stops the nodes with SIGINT (the
 bridge last, so the output is zeroed by its watchdog and then by its own shutdown);
-checks that every process exited 0; and writes ``metrics.json`` (the shape of
+checks that every process exited 0; and writes, from the recording
+(:mod:`stack_bringup.report`, the same as ``python -m stack_bringup.report run.mcap``),
+``metrics.json`` (the shape of
 ``robot_models.simulate``'s, plus a ``ros`` section with the bridge's timing figures
 and the CPU use of each process: ``cpu_percent`` over each process's life, start-up
 included, and ``cpu_percent_running`` from the first recorded sample to the stop,
@@ -34,10 +39,9 @@ import rclpy.task
 from robot_models.base import ConfigError
 from robot_models.controllers import CONTROLLER_ORDER, check_controller_name
 from robot_models.description import load_description
-from robot_models.report import metrics, write_metrics, write_plots, write_summary
-
 from ros_plumbing.node_main import make_executor
 from .recorder import Recorder
+from .report import write_report
 
 NODES = {
     # name: python module of the node's main()
@@ -146,9 +150,11 @@ class Stack:
 
 def run_stack(robot: str, controller: str, mode: str, duration: float, out: str, backend: str = "sim",
               extra: dict[str, list[str]] | None = None, timeout: float | None = None,
-              plots: bool = True) -> dict:
-    """Run the stack once; returns the metrics document (also written to ``out``)."""
-    desc = load_description(robot)
+              plots: bool = True, record: bool = True) -> dict:
+    """Run the stack once, recorded into ``out``/run.mcap (``record``: else only what the
+    report needs, in memory); returns the metrics document of the report (also written to
+    ``out``), computed from the recording."""
+    load_description(robot)              # a bad robot name fails here, before any process starts
     check_controller_name(controller)
     os.makedirs(out, exist_ok=True)
     env = dict(os.environ)
@@ -162,7 +168,10 @@ def run_stack(robot: str, controller: str, mode: str, duration: float, out: str,
     stack = Stack(robot, mode, params, env, out)
 
     rclpy.init(args=None)
-    recorder = Recorder(desc.model, duration, reliable=(mode == "lockstep"), namespace=f"/{robot}")
+    run_info = {"robot": robot, "controller": controller, "mode": mode, "backend": backend, "duration": duration,
+                "source": "stack_bringup.bringup (ROS 2 stack)"}
+    recorder = Recorder(duration, mode, namespace=f"/{robot}",
+                        path=os.path.join(out, "run.mcap") if record else None, run_info=run_info)
     executor = make_executor()
     executor.add_node(recorder)
     timeout = timeout if timeout is not None else 60.0 + (duration * (8.0 if mode == "lockstep" else 1.5))
@@ -191,10 +200,13 @@ def run_stack(robot: str, controller: str, mode: str, duration: float, out: str,
     try:
         for name in START_ORDER[:-1]:
             stack.start(name)
-        # the bridge last, once the recorder is matched with the controller's state stream:
-        # a volatile stream gives a late subscriber nothing of what was sent before, and a
+        # the bridge last, once the recorder is matched with the other nodes' streams: a
+        # volatile stream gives a late subscriber nothing of what was sent before, and a
         # record that starts late would silently be a different run
-        why = wait_for_publisher(recorder, "controller_state", stack, timeout=60.0)
+        for topic in recorder.upstream_topics():
+            why = wait_for_publisher(recorder, topic, stack, timeout=60.0)
+            if why:
+                break
         if why:
             outcome.update(status="failed", why=why)
             finished.set_result(True)
@@ -203,48 +215,25 @@ def run_stack(robot: str, controller: str, mode: str, duration: float, out: str,
             threading.Thread(target=monitor, daemon=True).start()
         while not finished.done():
             executor.spin_until_future_complete(finished, timeout_sec=0.1)
+        recorder.drain(executor)
     finally:
         wall = time.monotonic() - t0
         codes = stack.stop()
         executor.shutdown(timeout_sec=1.0)
+        status, why = outcome["status"], outcome["why"]
+        bad = {k: v for k, v in codes.items() if v != 0}
+        if bad and status == "ok":
+            status, why = "failed", f"non-zero exit codes {bad}"
+        result = {"status": status, "why": why, "wall_time_s": round(wall, 3), "exit_codes": json.dumps(codes),
+                  "cpu_percent": json.dumps({k: round(v, 1) for k, v in stack.cpu.items()}),
+                  "cpu_percent_running": json.dumps({k: round(v, 1) for k, v in stack.cpu_window.items()}),
+                  "log_files": ", ".join(os.path.basename(v) for v in stack.logs.values())}
+        if status != "ok":
+            result["logs"] = json.dumps({n: stack.tail(n) for n in stack.procs})
+        recorder.close(result)
         recorder.destroy_node()
         rclpy.try_shutdown()
-    status, why = outcome["status"], outcome["why"]
-    bad = {k: v for k, v in codes.items() if v != 0}
-    if bad and status == "ok":
-        status, why = "failed", f"non-zero exit codes {bad}"
-    rec, missing = recorder.record(desc.chain)
-    rec.controller = controller
-    if controller != "adaptive":
-        rec.internal.pop("theta_hat", None)
-    rec.ok = status == "ok"
-    rec.reason = why
-    m = metrics(rec, desc.model.angular_pose_indices, desc.model.effort_units)
-    m["missing_samples"] = missing
-    diag = {}
-    for name, values in recorder.diagnostics.items():
-        key = name.lstrip("/")
-        if key.startswith(f"{robot}/"):
-            diag[key[len(robot) + 1:].split(":")[0]] = values
-    ros = {"mode": mode, "backend": backend, "wall_time_s": round(wall, 3),
-           "samples_per_second": round(recorder.received / max(recorder.last_arrival - recorder.first_arrival,
-                                                                1e-9), 1),
-           "exit_codes": codes, "cpu_percent": {k: round(v, 1) for k, v in stack.cpu.items()},
-           "cpu_percent_running": {k: round(v, 1) for k, v in stack.cpu_window.items()},
-           "diagnostics": diag}
-    doc_extra = {"source": "stack_bringup.bringup (ROS 2 stack)", "ros": ros}
-    if status != "ok":
-        doc_extra["error"] = why
-        doc_extra["logs"] = {n: stack.tail(n) for n in stack.procs}
-    write_metrics(out, robot, {controller: m}, doc_extra)
-    write_summary(out, robot, {controller: m}, f"{robot}: ROS 2 stack, {controller}, {mode} mode, {backend} backend",
-                  notes=f"{recorder.received} samples recorded, {missing} missing. Process logs: "
-                        f"{', '.join(os.path.basename(v) for v in stack.logs.values())}.")
-    if plots and recorder.received:
-        write_plots(out, {controller: rec}, desc.model.pose_names, desc.model.effort_units,
-                    desc.model.angular_pose_indices)
-    doc = {"robot": robot, "controllers": {controller: m}, **doc_extra}
-    return doc
+    return write_report(recorder.recording(), out, plots=plots)
 
 
 def _param_list(values):
@@ -270,6 +259,8 @@ def main(argv=None, default_robot: str = "fivebar") -> int:
                     help="extra node parameter, e.g. bridge:can.channel:=can0 (repeatable)")
     ap.add_argument("--timeout", type=float, default=None)
     ap.add_argument("--no-plots", action="store_true")
+    ap.add_argument("--no-record", action="store_true", help="do not write run.mcap (the report is computed "
+                    "from controller_state and /diagnostics kept in memory)")
     args = ap.parse_args(argv)
     try:
         desc = load_description(args.robot)
@@ -280,7 +271,7 @@ def main(argv=None, default_robot: str = "fivebar") -> int:
     duration = args.duration if args.duration is not None else float(desc.trajectory.get("duration", 10.0))
     out = args.out or os.path.join("results", f"{args.robot}-{args.controller}")
     doc = run_stack(args.robot, args.controller, args.mode, duration, out, args.backend,
-                    _param_list(args.param), args.timeout, not args.no_plots)
+                    _param_list(args.param), args.timeout, not args.no_plots, not args.no_record)
     m = doc["controllers"][args.controller]
     print(json.dumps({"out": out, "rms_error_mm": m["rms_error_mm"], "max_error_mm": m["max_error_mm"],
                       "missing_samples": m["missing_samples"], "error": doc.get("error")}))

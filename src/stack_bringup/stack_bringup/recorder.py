@@ -1,100 +1,64 @@
-"""Records a run of the stack: controller_state and /diagnostics.
+"""The bringup's recorder: every topic of the run into ``run.mcap``, and how far the run got.
 
-Samples are indexed by their stamp, k = (t_k - t_0) / dt with t_0 the stamp of the
-first controller_state, so a lost or repeated message cannot shift the record; the
-number of samples missing is counted.
+A :class:`~stack_bringup.record.Record` node (the same as ``ros2 run stack_bringup record``)
+in the bringup's process, writing the stack's topics into the output directory's
+``run.mcap``; with ``path=None`` (``bringup --no-record``) only ``controller_state`` and
+``/diagnostics``, kept in memory.  Either way the report is computed from what was
+recorded (:func:`stack_bringup.report.write_report`).
+
+Progress: samples of ``controller_state`` are indexed by their stamp,
+k = (t_k - t_0) / dt with t_0 the stamp of the first one; :attr:`done` is set at the last
+sample of the run (k >= N - 1, or later: samples may skip).
 """
 from __future__ import annotations
 
 import threading
 import time
 
-import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-from std_msgs.msg import Float64MultiArray
-
-from ros_plumbing.cdr import parse_float64_multiarray
-from ros_plumbing.messages import STAMP_WORDS
+from .record import DEFAULT_TOPICS, Record
+from .rosbag2_mcap import BagWriter, MemoryBag, read_bag
 
 
-class Recorder(Node):
-    def __init__(self, model, duration: float, reliable: bool, dt: float = 1e-3, namespace: str = ""):
-        super().__init__("recorder", namespace=namespace)
-        self.model = model
+class Recorder(Record):
+    def __init__(self, duration: float, mode: str, namespace: str = "", path: str | None = None,
+                 run_info: dict | None = None, dt: float = 1e-3):
+        self.path = path
+        bag = BagWriter(path, run_info=run_info) if path else MemoryBag(run_info)
+        topics = DEFAULT_TOPICS if path else ("controller_state", "/diagnostics")
+        super().__init__(bag, topics, mode, None, namespace, flush_period=1.0 if path else None,
+                         node_name="recorder")
         self.dt_ns = int(round(dt * 1e9))
         self.N = int(round(duration / dt)) + 1
-        n = model.n
-        self.cstate = np.full((self.N, 5 * n), np.nan)
-        self.internal: list[np.ndarray] = []
         self.t0 = None
         self.first_arrival = self.last_arrival = 0.0
         self.received = 0
-        self.duplicates = 0
         self.done = threading.Event()
-        self.diagnostics: dict[str, dict] = {}
-        self.diag_levels: dict[str, int] = {}
-        self.create_subscription(Float64MultiArray, "controller_state", self.on_state,
-                                 QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000,
-                                            reliability=ReliabilityPolicy.RELIABLE), raw=True)
-        self.create_subscription(DiagnosticArray, "/diagnostics", self.on_diagnostics, 100)
+        self.listeners["controller_state"] = [self._progress]
 
-    def on_state(self, raw):
-        parsed = parse_float64_multiarray(raw)
-        if parsed is None:
-            from rclpy.serialization import deserialize_message
-            data = np.asarray(deserialize_message(raw, Float64MultiArray).data, dtype=float)
-        else:
-            data = parsed[1]
-        stamp = int(data[0]) * 1_000_000_000 + int(data[1])
+    def _progress(self, data, log_time, stamp) -> None:
+        now = time.monotonic()
         if self.t0 is None:
             self.t0 = stamp
-            self.first_arrival = time.monotonic()
-        self.last_arrival = time.monotonic()
+            self.first_arrival = now
+        self.last_arrival = now
         k = (stamp - self.t0) // self.dt_ns
         if k >= self.N - 1:
             self.done.set()           # the last sample of the run (or one after it: samples may skip)
-        if not 0 <= k < self.N:
-            return
-        n = self.model.n
-        row = np.asarray(data[STAMP_WORDS:STAMP_WORDS + 5 * n])
-        if not np.isnan(self.cstate[k, 0]):
-            self.duplicates += 1
-        self.cstate[k] = row
-        if len(data) > STAMP_WORDS + 5 * n and k % 10 == 0:
-            self.internal.append(np.asarray(data[STAMP_WORDS + 5 * n:]))
-        self.received += 1
+        if 0 <= k < self.N:
+            self.received += 1
 
-    @property
-    def last_sample(self) -> int:
-        return int(np.max(np.nonzero(~np.isnan(self.cstate[:, 0]))[0], initial=-1))
+    def drain(self, executor, seconds: float = 0.3) -> None:
+        """Spin ``seconds`` more: what the nodes sent up to the last sample (each topic on its
+        own reader, so in no fixed order with controller_state) is still being delivered."""
+        import rclpy.task
+        executor.spin_until_future_complete(rclpy.task.Future(), timeout_sec=seconds)
 
-    def on_diagnostics(self, msg):
-        for st in msg.status:
-            self.diagnostics[st.name] = {kv.key: kv.value for kv in st.values}
-            self.diagnostics[st.name]["_message"] = st.message
-            self.diag_levels[st.name] = st.level[0] if isinstance(st.level, bytes) else int(st.level)
+    def upstream_topics(self) -> list[str]:
+        """The recorded topics the nodes started before the bridge publish: the bringup waits
+        for them before it starts the bridge, so that their first samples are recorded too."""
+        return [t for t in ("controller_state", "effort_command", "pose", "configuration", "desired")
+                if t in self.counts]
 
-    def record(self, chain=None):
-        """(RunRecord, missing samples) of what was received.
-
-        The applied effort is the commanded one through the signal chain's limit, DAC
-        and amplifier arithmetic (what the bridge reports in joint_states.effort too);
-        samples without a command count as zero."""
-        from robot_models.simulation import RunRecord
-        n = self.model.n
-        c = self.cstate
-        missing = int(np.isnan(c[:, 0]).sum())
-        tau_cmd = np.nan_to_num(c[:, 2 * n:3 * n])
-        tau_applied = tau_cmd.copy()
-        if chain is not None:
-            for k in range(self.N):
-                tau_applied[k] = chain.dac_to_effort(chain.command_effort(tau_cmd[k])[0])[0]
-        rec = RunRecord(robot=self.model.name, controller="", hardware_effects=True, dt=self.dt_ns * 1e-9,
-                        t=np.arange(self.N) * self.dt_ns * 1e-9, chi=c[:, 3 * n:4 * n], chi_true=c[:, 3 * n:4 * n],
-                        chi_d=c[:, 4 * n:5 * n], tau_cmd=c[:, 2 * n:3 * n], tau_applied=tau_applied,
-                        q=np.full((self.N, n), np.nan))
-        if self.internal:
-            rec.internal["theta_hat"] = np.array(self.internal)
-        return rec, missing
+    def recording(self):
+        """What was recorded, for the report (the file once :meth:`close` d, or the memory)."""
+        return read_bag(self.path) if self.path else self.bag.recording()
