@@ -59,6 +59,10 @@ def test_documented_executables_exist(install):
     for pkg in ("fivebar_control", "hexapod_control"):
         assert (install / pkg / "share" / pkg / "launch" / "sim.launch.py").is_file()
         assert (install / pkg / "share" / pkg / "launch" / "hardware.launch.py").is_file()
+        assert (install / pkg / "share" / pkg / "launch" / "view.launch.py").is_file()
+        robot = pkg.split("_")[0]
+        assert (install / pkg / "share" / pkg / "urdf" / f"{robot}.urdf").is_file()
+        assert (install / pkg / "share" / pkg / "rviz" / f"{robot}.rviz").is_file()
         assert list((install / pkg / "share" / pkg / "config").glob("*.yaml"))
     assert list((install / "robot_models").rglob("robots/fivebar.yaml"))
 

@@ -7,7 +7,8 @@
 * the ``record`` executable closes its file on SIGTERM, and a kill -9 leaves every
   complete chunk readable;
 * in realtime, a subscriber with default QoS (reliable) in another process gets
-  joint_states and configuration.
+  joint_states, configuration and the forward-kinematics node's markers, which draw the
+  configuration that was published.
 """
 import json
 import os
@@ -244,25 +245,38 @@ def test_record_closes_the_file_on_sigterm_and_a_kill_leaves_its_complete_chunks
 
 
 _COUNTER = r"""
-import json, signal, sys
+import json, signal, sys, time
 import rclpy
 from rclpy.qos import QoSProfile
 from sensor_msgs.msg import JointState
+from visualization_msgs.msg import MarkerArray
 from ros_plumbing.cdr import header_stamp_ns
 from ros_plumbing.node_main import make_executor
 rclpy.init()
 node = rclpy.create_node("default_qos_subscriber", namespace="/fivebar")
-stamps = {"joint_states": [], "configuration": []}
+got = {"joint_states": [], "configuration": [], "markers": [], "marker_times": []}
 qos = QoSProfile(depth=10)         # rclpy's default: reliable, volatile, keep last 10
-for topic, got in stamps.items():
-    node.create_subscription(JointState, topic, lambda raw, got=got: got.append(header_stamp_ns(raw)), qos, raw=True)
+node.create_subscription(JointState, "joint_states", lambda raw: got["joint_states"].append(header_stamp_ns(raw)),
+                         qos, raw=True)
+node.create_subscription(JointState, "configuration", lambda m: got["configuration"].append(
+    (m.header.stamp.sec * 10**9 + m.header.stamp.nanosec, list(m.name), list(m.position))), qos)
+
+def on_markers(arr):
+    got["marker_times"].append(time.monotonic())
+    mk = arr.markers
+    got["markers"].append([(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec, m.header.frame_id, m.type,
+                            [m.pose.position.x, m.pose.position.y, m.pose.position.z],
+                            [m.pose.orientation.x, m.pose.orientation.y, m.pose.orientation.z, m.pose.orientation.w],
+                            [m.scale.x, m.scale.y, m.scale.z], [m.color.r, m.color.g, m.color.b]) for m in mk])
+
+node.create_subscription(MarkerArray, "markers", on_markers, qos)
 ex = make_executor()
 ex.add_node(node)
 stop = rclpy.task.Future()
 signal.signal(signal.SIGINT, lambda *_: stop.done() or stop.set_result(True))
 while not stop.done():
     ex.spin_until_future_complete(stop, timeout_sec=0.1)
-print(json.dumps(stamps))
+print(json.dumps(got))
 """
 
 
@@ -283,19 +297,55 @@ def test_default_qos_subscriber_gets_joint_states_and_configuration_in_realtime(
         counter.send_signal(signal.SIGINT)             # it prints what it received and exits
     out, err = counter.communicate(timeout=120)
     assert counter.returncode == 0, err[-3000:]
-    stamps = json.loads(out)
+    got = json.loads(out)
+    stamps = {"joint_states": got["joint_states"], "configuration": [c[0] for c in got["configuration"]]}
     rates = {}
     for topic, values in stamps.items():
         assert len(values) > 0, f"the default-QoS subscriber got no {topic}"
         v = np.unique(values)
         rates[topic] = (len(v) - 1) / max((v[-1] - v[0]) * 1e-9, 1e-9)
+    times = got["marker_times"]
+    assert len(times) > 1, "no markers"
+    rates["markers"] = (len(times) - 1) / max(times[-1] - times[0], 1e-9)
     print(f"default-QoS subscriber: joint_states {rates['joint_states']:.0f} Hz, configuration "
-          f"{rates['configuration']:.0f} Hz ({len(stamps['joint_states'])} / {len(stamps['configuration'])} "
-          f"messages); hypervisor steal {steal} %")
+          f"{rates['configuration']:.0f} Hz, markers {rates['markers']:.1f} Hz ({len(stamps['joint_states'])} / "
+          f"{len(stamps['configuration'])} / {len(times)} messages); hypervisor steal {steal} %")
     # the run was recorded in realtime too (best-effort subscriptions to the reliable streams)
     counts = doc["ros"]["recording"]["messages"]
     assert counts.get("/fivebar/joint_states", 0) > 0 and counts.get("/fivebar/configuration", 0) > 0
+    check_markers(got["markers"], got["configuration"])
     if steal >= STEAL_LIMIT_PERCENT:
         pytest.skip(f"hypervisor steal {steal} % during the run: rates not judged")
     assert rates["joint_states"] >= 500
     assert rates["configuration"] >= 30
+    assert 10.0 <= rates["markers"] <= 25.0          # markers_rate 20 Hz (the default)
+
+
+def check_markers(arrays, configurations):
+    """Each MarkerArray is the robot at a configuration that was published: the end effector
+    (red sphere) at the model's chi of that rho, the links as long as the description says,
+    every pose finite and every quaternion a unit one, all in base_link."""
+    desc = load_description("fivebar")
+    m, p = desc.model, desc.model.params
+    by_stamp = {c[0]: c for c in configurations}
+    checked = 0
+    for arr in arrays:
+        stamp = arr[0][0]
+        assert all(mk[0] == stamp and mk[1] == "base_link" for mk in arr)
+        for _, _, _, pos, quat, scale, _ in arr:
+            assert np.all(np.isfinite(pos)) and abs(np.dot(quat, quat) - 1.0) < 1e-9 and min(scale) > 0
+        if stamp not in by_stamp:
+            continue                 # a configuration the subscriber did not keep (reliable depth 10)
+        _, names, position = by_stamp[stamp]
+        assert names == list(m.joint_names) + list(m.passive_names)
+        rho = np.array(position)
+        chi = m.pose_of(rho)
+        effector = [mk for mk in arr if mk[2] == 2 and mk[6][0] > 0.8]                  # SPHERE, red
+        assert len(effector) == 1 and np.allclose(effector[0][3], [chi[0], chi[1], 0.0], atol=1e-9)
+        lengths = sorted(mk[5][2] for mk in arr if mk[2] == 3 and mk[5][2] > 0.05)    # CYLINDERs: links
+        assert np.allclose(lengths, sorted([p.l1, p.l2, p.l3, p.l4]))
+        link1 = [mk for mk in arr if mk[2] == 3 and abs(mk[3][2]) < 1e-12 and abs(mk[5][2] - p.l1) < 1e-12]
+        centre = np.array([-p.l0, 0.0, 0.0]) + 0.5 * p.l1 * np.array([np.cos(rho[0]), np.sin(rho[0]), 0.0])
+        assert any(np.allclose(mk[3], centre, atol=1e-9) for mk in link1)
+        checked += 1
+    assert checked > 0, "no MarkerArray matched a received configuration"

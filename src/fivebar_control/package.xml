@@ -11,6 +11,9 @@
   <exec_depend>pose_control</exec_depend>
   <exec_depend>hw_bridge</exec_depend>
   <exec_depend>robot_models</exec_depend>
+  <!-- view.launch.py (a full ROS 2 install) -->
+  <exec_depend>robot_state_publisher</exec_depend>
+  <exec_depend>rviz2</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

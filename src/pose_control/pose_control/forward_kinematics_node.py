@@ -4,7 +4,8 @@ For every sample it solves the direct kinematics (keeping the assembly mode / th
 numerical branch continuous by starting from the previous configuration), computes
 chi_dot = J_A q_dot, and publishes ``pose`` (Float64MultiArray: chi, chi_dot, rho,
 rho_dot, stamped with the sample) and ``configuration`` (JointState of the active and passive
-joints, for visualisation).  A sample it cannot solve (no assembly, singular) is not
+joints, and of the extra joints the robot's URDF needs, for visualisation: robot_state_publisher
+reads it), and at ``markers_rate`` the robot as a MarkerArray on ``markers`` (pose_control.markers).  A sample it cannot solve (no assembly, singular) is not
 published, so nothing downstream acts on it; the reason goes to the log (throttled)
 and to /diagnostics, with the singularity margins.
 """
@@ -23,6 +24,9 @@ from ros_plumbing.messages import JointStateInput, joint_state, pose_codec
 from ros_plumbing.stats import RollingStats
 from ros_plumbing.node_main import run, served_qos, stream_qos
 
+from .markers import MAX_RATE_HZ, MarkerPublisher
+from .robot_view import view_for
+
 
 class ForwardKinematicsNode(Node):
     def __init__(self, default_robot: str = "fivebar"):
@@ -37,7 +41,6 @@ class ForwardKinematicsNode(Node):
             "samples (10: 100 Hz at 1 kHz); `pose` is published every sample.", lo=1, hi=1000)
         self.codec = pose_codec(m)
         self.config_msg = None
-        self.names = list(m.joint_names) + list(m.passive_names)
         self.payload = np.zeros(2 * m.n + 2 * m.m)
         self.previous_rho = None
         self.published = 0
@@ -56,6 +59,7 @@ class ForwardKinematicsNode(Node):
         self.sub = self.create_subscription(JointState, "joint_states", self.on_joint_states, qos, raw=True)
         self.diag_pub = self.create_publisher(diag.DiagnosticArray, "/diagnostics", 10)
         self.create_timer(0.5, self.publish_diagnostics)
+        self._declare_visualisation()
         # compile / load the kernels now, not on the first live sample
         m.state_from_joints(m.home(), np.zeros(m.n))
 
@@ -80,13 +84,37 @@ class ForwardKinematicsNode(Node):
         p[2 * n + mm:] = st.rho_dot
         self.pose_pub.publish(self.codec.serialized(stamp, p))
         if self.published % self.config_divider == 0:
-            self.config_msg = joint_state(stamp, self.names, st.rho, st.rho_dot, [], self.config_msg)
-            self.config_pub.publish(self.config_msg)
+            self._publish_configuration(stamp, st)
         self.published += 1
         for k, v in st.margins.items():
             if v < self.min_margins.get(k, np.inf):
                 self.min_margins[k] = v
         self.compute_us.add((time.perf_counter_ns() - t0) / 1e3)
+
+    # ------------------------------------------------------ visualisation
+    def _declare_visualisation(self):
+        """configuration's joints (the URDF's) and the markers (pose_control.robot_view, .markers)."""
+        rate = params.declare(self, "markers_rate", 20.0, "Rate of the MarkerArray on `markers` [Hz], from a "
+                              "timer with the latest configuration (0: off).", lo=0.0, hi=MAX_RATE_HZ)
+        frame = params.declare(self, "markers_frame", "", "frame_id of the markers (empty: the URDF's base "
+                               "link, base_link).")
+        try:
+            self.view = view_for(self.desc)
+        except ValueError:                       # a robot without a URDF: rho only, no markers
+            self.view = None
+        m = self.model
+        self.names = list(self.view.configuration_names if self.view else (*m.joint_names, *m.passive_names))
+        self.markers = MarkerPublisher(self, self.view, rate if self.view else 0.0, frame)
+
+    def _publish_configuration(self, stamp, st):
+        pos, vel = st.rho, st.rho_dot
+        if self.view is not None and len(self.names) > len(pos):
+            extra, rates = self.view.extra(st.rho, st.chi, st.rho_dot, st.chi_dot)
+            pos, vel = np.concatenate([pos, extra]), np.concatenate([vel, rates])
+        self.config_msg = joint_state(stamp, self.names, pos, vel, [], self.config_msg)
+        self.config_pub.publish(self.config_msg)
+        if self.markers.pub is not None:
+            self.markers.update(stamp, np.array(pos))      # a copy: the timer reads it later
 
     def _warn(self, reason):
         self.last_reason = reason

@@ -35,3 +35,25 @@ def stack_launch_description(robot: str, package: str, backend: str, params_file
                                    "can.channel": LaunchConfiguration("can_channel")}]),
     ]
     return LaunchDescription(args + nodes)
+
+
+def view_launch_description(robot: str, urdf_file: str, rviz_file: str):
+    """robot_state_publisher on the forward-kinematics node's ``configuration`` (its joint
+    values are the URDF's; reliable, so robot_state_publisher's default-QoS subscription is
+    served) and RViz with the robot's config.  Arguments: ``rviz`` (true | false).  The stack
+    itself runs beside it (sim.launch.py / hardware.launch.py, or the bringup)."""
+    from launch import LaunchDescription
+    from launch.actions import DeclareLaunchArgument
+    from launch.conditions import IfCondition
+    from launch.substitutions import LaunchConfiguration
+    from launch_ros.actions import Node
+
+    with open(urdf_file, encoding="utf-8") as fh:
+        description = fh.read()
+    return LaunchDescription([
+        DeclareLaunchArgument("rviz", default_value="true", description="start RViz with the robot's config"),
+        Node(package="robot_state_publisher", executable="robot_state_publisher", namespace=robot, output="screen",
+             parameters=[{"robot_description": description}], remappings=[("joint_states", "configuration")]),
+        Node(package="rviz2", executable="rviz2", output="screen", arguments=["-d", rviz_file],
+             condition=IfCondition(LaunchConfiguration("rviz"))),
+    ])
