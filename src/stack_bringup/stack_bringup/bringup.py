@@ -182,6 +182,7 @@ def run_stack(robot: str, controller: str, mode: str, duration: float, out: str,
     def monitor():
         """Ends the run (in a worker thread: the executor must spin in the main thread)."""
         marked = False
+        t_run = time.monotonic()               # the bridge has started: the run's time starts now
         while not recorder.done.wait(0.2):
             if not marked and recorder.received:
                 stack.mark_window()            # the stack runs: the first sample is recorded
@@ -191,7 +192,7 @@ def run_stack(robot: str, controller: str, mode: str, duration: float, out: str,
                 outcome.update(status="failed", why=f"{dead[0]} exited early with code "
                                                     f"{stack.procs[dead[0]].returncode}")
                 break
-            if time.monotonic() - t0 > timeout:
+            if time.monotonic() - t_run > timeout:
                 outcome.update(status="failed", why=f"timed out after {timeout:.0f} s with "
                                                     f"{recorder.received} samples")
                 break
@@ -204,7 +205,9 @@ def run_stack(robot: str, controller: str, mode: str, duration: float, out: str,
         # volatile stream gives a late subscriber nothing of what was sent before, and a
         # record that starts late would silently be a different run
         for topic in recorder.upstream_topics():
-            why = wait_for_publisher(recorder, topic, stack, timeout=60.0)
+            # the nodes check their configuration before they publish (the trajectory its whole
+            # path): minutes on a loaded 2-core machine; a node that dies is seen at once
+            why = wait_for_publisher(recorder, topic, stack, timeout=180.0)
             if why:
                 break
         if why:
