@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Figures of the CAN bridge (docs/PROTOCOL.md: Bus load, Performance); prints one JSON document.
 
-    python benchmarks/bench_bridge.py [--only node,floor,work,codecs,lockstep,realtime,bus_load]
+    python benchmarks/bench_bridge.py [--only node,floor,qos,work,codecs,lockstep,realtime,bus_load]
         [--robots fivebar,hexapod] [--seconds 5] [--cycles 3000] [--root CHECKOUT]
         [--bridge-param NAME:=VALUE ...]
 
@@ -15,6 +15,9 @@
 * ``floor`` - what ROS alone costs at 1 kHz here: a thread that only sleeps to 1 ms
   deadlines; the same thread publishing a serialized 2-joint JointState to one
   subscriber; and that subscriber's process (EventsExecutor, an empty raw callback).
+* ``qos`` - the cost of the reliable keep-last-1 joint_states writer against a best-effort
+  one at 1 kHz: the floor's publishing loop with each writer, to a best-effort and to a
+  reliable (default-QoS) subscriber process (docs/PERFORMANCE.md, "Serving every subscriber").
 * ``work`` - the bridge core's work per sample without ROS nodes: the loop paced at
   1 ms as in the node (the cost of a Python call after a sleep is several times its
   cost in a tight loop on this project's machines), the command submitted from the
@@ -90,6 +93,13 @@ def _threads(pid: int) -> dict:
         except OSError:
             pass
     return out
+
+
+def _sub_env() -> dict:
+    """Environment of a helper process: this checkout's packages first (sys.path[:3] missed
+    them when PYTHONPATH already listed them, and the helper died on its imports)."""
+    paths = [str(ROOT / "src" / p) for p in ("robot_models", "ros_plumbing", "hw_bridge")]
+    return dict(os.environ, PYTHONPATH=os.pathsep.join(paths + [os.environ.get("PYTHONPATH", "")]))
 
 
 def _sleep_to(deadline_ns: int) -> None:
@@ -196,7 +206,9 @@ from sensor_msgs.msg import JointState
 from ros_plumbing.node_main import make_executor, stream_qos
 rclpy.init()
 node = rclpy.create_node("bench_floor_sub")
-node.create_subscription(JointState, sys.argv[1], lambda raw: None, stream_qos(False), raw=True)
+reliable = len(sys.argv) > 3 and sys.argv[3] == "reliable"
+node.create_subscription(JointState, sys.argv[1], lambda raw: None, stream_qos(reliable, 10 if reliable else 1),
+                         raw=True)
 ex = make_executor(); ex.add_node(node); stop = rclpy.task.Future()
 threading.Timer(float(sys.argv[2]), lambda: stop.set_result(True)).start()
 while not stop.done():
@@ -219,7 +231,7 @@ def bench_floor(seconds: float) -> dict:
         _sleep_to(t0 + k * 1_000_000)
     empty = (time.thread_time_ns() - c0) / n / 1e3
     topic = f"/bench_floor_{os.getpid()}"
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path[:3]))
+    env = _sub_env()
     sub = subprocess.Popen([sys.executable, "-c", _FLOOR_SUB, topic, str(seconds + 4)], env=env)
     rclpy.init()
     node = rclpy.create_node("bench_floor_pub")
@@ -245,6 +257,62 @@ def bench_floor(seconds: float) -> dict:
             "note": "thread CPU of a loop that only sleeps to 1 ms deadlines; the same loop publishing a "
                     "serialized 2-joint JointState to one subscriber; that subscriber's process CPU "
                     "(EventsExecutor, an empty raw callback) per message"}
+
+
+# ------------------------------------------------------------------------------ qos
+def bench_qos(seconds: float) -> dict:
+    """The bridge's joint_states publication at 1 kHz with a best-effort writer and with the
+    reliable keep-last-1 writer it uses (ros_plumbing.node_main.served_qos), to a subscriber
+    process that is best effort (the stack's nodes in realtime) or reliable (rclpy's default
+    QoS, depth 10: robot_state_publisher, ros2 topic echo, user scripts): the loop thread's
+    CPU per tick, the publish call's duration, and the subscriber's CPU per message."""
+    import rclpy
+    from sensor_msgs.msg import JointState
+
+    from ros_plumbing.cdr import JointStateWriter
+    from ros_plumbing.node_main import served_qos, stream_qos
+    from ros_plumbing.rt import cpu_jiffies, steal_percent
+
+    reduce_timer_slack()
+    n = int(seconds * 1000)
+    env = _sub_env()
+    out = {}
+    rclpy.init()
+    try:
+        node = rclpy.create_node("bench_qos_pub")
+        w = JointStateWriter(["a", "b"])
+        for writer, reader in (("best_effort", "best_effort"), ("reliable", "best_effort"),
+                               ("reliable", "reliable")):
+            topic = f"/bench_qos_{os.getpid()}_{writer}_{reader}"
+            sub = subprocess.Popen([sys.executable, "-c", _FLOOR_SUB, topic, str(seconds + 6), reader], env=env)
+            pub = node.create_publisher(JointState, topic, served_qos() if writer == "reliable" else stream_qos(False))
+            t_wait = time.monotonic()
+            while pub.get_subscription_count() < 1 and time.monotonic() - t_wait < 30:
+                time.sleep(0.05)
+            time.sleep(1.0)
+            call = np.empty(n)
+            j0, s0 = cpu_jiffies(), _cpu_s(sub.pid)
+            t0, c0 = time.monotonic_ns(), time.thread_time_ns()
+            for k in range(1, n + 1):
+                _sleep_to(t0 + k * 1_000_000)
+                raw = w.fill(k * 1_000_000, [1.0, 2.0], [3.0, 4.0], [5.0, 6.0])
+                a = time.perf_counter_ns()
+                pub.publish(raw)
+                call[k - 1] = (time.perf_counter_ns() - a) / 1e3
+            c1, s1, j1 = time.thread_time_ns(), _cpu_s(sub.pid), cpu_jiffies()
+            node.destroy_publisher(pub)
+            sub.wait(60)
+            out[f"{writer}_writer_{reader}_reader"] = {
+                "loop_us_per_tick": round((c1 - c0) / n / 1e3, 1), "publish_call_us": pct(call),
+                "subscriber_process_us_per_message": round(1e6 * (s1 - s0) / n, 1),
+                "vm_steal_percent": steal_percent(j0, j1)}
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown()
+    out["note"] = ("a thread sleeping to 1 ms deadlines and publishing a serialized 2-joint JointState, "
+                   "thread CPU per tick (sleep and wake-up included) and the publish call's wall time; the "
+                   "subscriber in its own process (EventsExecutor, an empty raw callback)")
+    return out
 
 
 # ----------------------------------------------------------------------------- work
@@ -426,7 +494,7 @@ def bench_realtime(seconds: float, priority: int) -> dict:
             "feedback_missing": c1["feedback_missing"] - c0["feedback_missing"]}
 
 
-SECTIONS = ("node", "floor", "work", "codecs", "lockstep", "realtime", "bus_load")
+SECTIONS = ("node", "floor", "qos", "work", "codecs", "lockstep", "realtime", "bus_load")
 
 
 def main(argv=None) -> int:
@@ -463,6 +531,8 @@ def main(argv=None) -> int:
             out["node"] = "skipped: rclpy not importable"
     if "floor" in only:
         out["floor"] = bench_floor(args.seconds) if have_ros else "skipped: rclpy not importable"
+    if "qos" in only:
+        out["qos"] = bench_qos(args.seconds) if have_ros else "skipped: rclpy not importable"
     if "work" in only:
         work = {}
         pub = None

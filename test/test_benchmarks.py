@@ -16,6 +16,8 @@ CASES = {
     "bridge": (["bench_bridge.py", "--only", "codecs,work,lockstep,bus_load", "--cycles", "100"], None),
     "stack": (["bench_stack.py", "--realtime", "0", "--lockstep", "0.3", "--floor", "0.2"], "fivebar"),
     "serial2r_grasp": (["serial2r_grasp.py", "--out", "grasp", "--forces", "0"], None),
+    "record": (["bench_record.py", "--topics", "0,2", "--seconds", "1", "--warmup", "0.5"], "fivebar"),
+    "bridge_qos": (["bench_bridge.py", "--only", "qos", "--seconds", "0.5"], None),
 }
 
 
@@ -30,5 +32,12 @@ def test_benchmark_runs_and_prints_json(case, tmp_path):
     assert doc
     if robot is not None:
         assert doc.get("robot") == robot
+    if case == "record":
+        idle, two = doc["runs"]
+        assert two["topics"] == 2 and two["messages_in_file"] > 0 and two["exit_code"] == 0
+        assert "cpu_percent_per_1khz_topic" in two and "vm_steal_percent" in two
+    if case == "bridge_qos":
+        assert {"best_effort_writer_best_effort_reader", "reliable_writer_best_effort_reader",
+                "reliable_writer_reliable_reader"} <= set(doc["qos"])
     if case == "stack":
         assert doc["bare_loop"]["ticks"] == 200 and 0.0 <= doc["bare_loop"]["vm_steal_percent"] <= 100.0
