@@ -19,6 +19,8 @@ CASES = {
     "bus_sharing": (["bench_bus_sharing.py", "--seconds", "0.5"], None),
     # a few seconds of the soak run, with one CPU-bound process beside it
     "soak": (["bench_soak.py", "--minutes", "0.1", "--stress", "1", "--rss-period", "1"], "fivebar"),
+    "record": (["bench_record.py", "--topics", "0,2", "--seconds", "1", "--warmup", "0.5"], "fivebar"),
+    "bridge_qos": (["bench_bridge.py", "--only", "qos", "--seconds", "0.5"], None),
 }
 #: benchmarks whose exit code says something about the run (bench_soak: 1 = robot not kept)
 VERDICT = {"soak"}
@@ -35,6 +37,13 @@ def test_benchmark_runs_and_prints_json(case, tmp_path):
     assert doc
     if robot is not None:
         assert doc.get("robot") == robot
+    if case == "record":
+        idle, two = doc["runs"]
+        assert two["topics"] == 2 and two["messages_in_file"] > 0 and two["exit_code"] == 0
+        assert "cpu_percent_per_1khz_topic" in two and "vm_steal_percent" in two
+    if case == "bridge_qos":
+        assert {"best_effort_writer_best_effort_reader", "reliable_writer_best_effort_reader",
+                "reliable_writer_reliable_reader"} <= set(doc["qos"])
     if case == "stack":
         assert doc["bare_loop"]["ticks"] == 200 and 0.0 <= doc["bare_loop"]["vm_steal_percent"] <= 100.0
     if case == "soak":

@@ -21,7 +21,7 @@ PACKAGES = ["robot_models", "ros_plumbing", "pose_control", "hw_bridge", "stack_
 EXECUTABLES = {
     "robot_models": ["simulate"],
     "pose_control": ["trajectory", "forward_kinematics", "controller"],
-    "stack_bringup": ["bringup"],
+    "stack_bringup": ["bringup", "record", "report"],
     "hw_bridge": ["bridge", "sim_device"],
     "fivebar_control": ["trajectory", "forward_kinematics", "controller", "bridge", "sim_device", "bringup"],
     "hexapod_control": ["trajectory", "forward_kinematics", "controller", "bridge", "sim_device", "bringup"],
@@ -51,6 +51,10 @@ def test_documented_executables_exist(install):
     for pkg in ("fivebar_control", "hexapod_control"):
         assert (install / pkg / "share" / pkg / "launch" / "sim.launch.py").is_file()
         assert (install / pkg / "share" / pkg / "launch" / "hardware.launch.py").is_file()
+        assert (install / pkg / "share" / pkg / "launch" / "view.launch.py").is_file()
+        robot = pkg.split("_")[0]
+        assert (install / pkg / "share" / pkg / "urdf" / f"{robot}.urdf").is_file()
+        assert (install / pkg / "share" / pkg / "rviz" / f"{robot}.rviz").is_file()
         assert list((install / pkg / "share" / pkg / "config").glob("*.yaml"))
     assert list((install / "robot_models").rglob("robots/fivebar.yaml"))
 
@@ -81,6 +85,32 @@ def test_node_executables_start_from_the_install_without_compiling_and_stop_clea
     assert proc.returncode == 0, f"{exe} exit code {proc.returncode}:\n{out[-2000:]}"
     stats = json.loads(next(line for line in out.splitlines() if line.startswith("process-stats: "))[15:])
     print(f"{exe}: started in {stats['start_up_s']} s from the fresh install, compiled {stats['jit_compiled']}")
-    uncacheable = [n for n in stats["jit_compiled"] if not n.startswith("robot_models.engine.rk4_stepper.")]
+    uncacheable = [n for n in stats["jit_compiled"] if not n.startswith("robot_models.integrators.rk4_stepper.")]
     assert uncacheable == [], f"{exe} compiled kernels at start-up that the build should have cached"
     assert stats["jit_compilations_after_start"] == 0, stats
+
+
+def test_record_from_the_install_writes_a_bag_on_sigint(install, tmp_path):
+    """`ros2 run stack_bringup record` from the install: the message definitions are found
+    with the install's environment (AMENT_PREFIX_PATH of this workspace only), and SIGINT
+    closes the file."""
+    from mcap.reader import make_reader
+
+    env = _install_env(install)
+    out = tmp_path / "empty.mcap"
+    proc = subprocess.Popen([str(install / "stack_bringup" / "lib" / "stack_bringup" / "record"), "--ros-args",
+                             "-r", "__ns:=/colcon_test", "-p", f"output:={out}"], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    time.sleep(6.0)
+    proc.send_signal(signal.SIGINT)
+    try:
+        log, _ = proc.communicate(timeout=20)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        log, _ = proc.communicate()
+    assert proc.returncode == 0, log[-2000:]
+    with open(out, "rb") as fh:
+        summary = make_reader(fh).get_summary()
+    topics = {c.topic for c in summary.channels.values()}
+    assert {"/colcon_test/joint_states", "/colcon_test/controller_state", "/diagnostics"} <= topics
+    assert all(s.data and s.encoding == "ros2msg" for s in summary.schemas.values())

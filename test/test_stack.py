@@ -574,7 +574,7 @@ def law_at(name, pose_payload, internal, ref_chi, ref_chi_dot):
     """What the law gives at a measured state (FK's pose payload) for a reference, with
     the given internal state (integral / estimate; None: its initial one), as the
     controller node computes it."""
-    from robot_models.controllers import Reference, make_controller
+    from robot_models.control import Reference, make_controller
 
     c = _LAWS.get(name)
     if c is None:
@@ -667,7 +667,7 @@ def test_pause_and_rejoin_ask_for_no_jump_with_any_law(tmp_path):
     resume are what the law gives at the measured state with a zero-error reference (the
     trajectory paused and rejoins from where the robot is); PID's integral and the
     adaptive estimate stand still while the bridge is e-stopped."""
-    from robot_models.controllers import CONTROLLER_ORDER
+    from robot_models.control import CONTROLLER_ORDER
 
     domain, n, ms = 64, 2, 1_000_000
     probe = Probe(domain, reliable=True)

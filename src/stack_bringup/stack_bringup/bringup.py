@@ -62,7 +62,9 @@ from robot_models.description import load_description
 from robot_models.reports import metrics, write_metrics, write_plots, write_summary
 
 from ros_plumbing.node_main import PROCESS_STATS, make_executor
+from .record import Record
 from .recorder import Recorder
+from .rosbag2_mcap import BagWriter
 
 NODES = {
     # name: python module of the node's main()
@@ -243,6 +245,7 @@ def _say(text: str) -> None:
 def run_stack(robot: str, controller: str, mode: str, duration: float, out: str, backend: str = "sim",
               extra: dict[str, list[str]] | None = None, timeout: float | None = None,
               plots: bool = True, enable: bool = False, min_applied_percent: float = MIN_APPLIED_PERCENT,
+              record: bool = True,
               max_missing_percent: float = MAX_MISSING_PERCENT) -> dict:
     """Run the stack once; returns the metrics document (also written to ``out``)."""
     desc = load_description(robot)
@@ -264,6 +267,15 @@ def run_stack(robot: str, controller: str, mode: str, duration: float, out: str,
     recorder = Recorder(desc.model, duration, reliable=(mode == "lockstep"), namespace=f"/{robot}")
     executor = make_executor()
     executor.add_node(recorder)
+    # every topic of the run into run.mcap beside the report (a rosbag2 MCAP file:
+    # ``ros2 bag info``, Foxglove, PlotJuggler; ``python -m stack_bringup.report run.mcap``)
+    bag = None
+    if record:
+        bag = Record(BagWriter(os.path.join(out, "run.mcap"), run_info={
+            "robot": robot, "controller": controller, "mode": mode, "backend": backend, "duration": duration,
+            "source": "stack_bringup.bringup (ROS 2 stack)"}), mode=mode, namespace=f"/{robot}",
+            flush_period=1.0, node_name="record")
+        executor.add_node(bag)
     timeout = timeout if timeout is not None else START_UP_ALLOWANCE_S + duration * (8.0 if mode == "lockstep" else 1.5)
     outcome = Outcome()
     finished = rclpy.task.Future()
@@ -368,8 +380,13 @@ def run_stack(robot: str, controller: str, mode: str, duration: float, out: str,
             t_stop = time.monotonic()
             codes = stack.stop()
             stop_s = time.monotonic() - t_stop
+            if bag is not None:
+                executor.spin_until_future_complete(rclpy.task.Future(), timeout_sec=0.3)  # in flight
+                bag.close({"status": outcome.status, "why": outcome.why})
             executor.shutdown(timeout_sec=1.0)
             recorder.destroy_node()
+            if bag is not None:
+                bag.destroy_node()
             rclpy.try_shutdown()
         return _report(robot, controller, mode, backend, desc, out, stack, recorder, outcome, codes, wall, stop_s,
                        notes, plots, min_applied_percent, max_missing_percent)
@@ -496,6 +513,7 @@ def main(argv=None, default_robot: str = "fivebar") -> int:
     ap.add_argument("--max-missing-percent", type=float, default=MAX_MISSING_PERCENT,
                     help="fail above this share of samples missing from the record")
     ap.add_argument("--no-plots", action="store_true")
+    ap.add_argument("--no-record", action="store_true", help="do not write run.mcap (every topic of the run)")
     args = ap.parse_args(argv)
     try:
         desc = load_description(args.robot)
@@ -506,7 +524,7 @@ def main(argv=None, default_robot: str = "fivebar") -> int:
     duration = args.duration if args.duration is not None else float(desc.trajectory.get("duration", 10.0))
     out = args.out or os.path.join("results", f"{args.robot}-{args.controller}")
     doc = run_stack(args.robot, args.controller, args.mode, duration, out, args.backend,
-                    _param_list(args.param), args.timeout, not args.no_plots, enable=args.enable,
+                    _param_list(args.param), args.timeout, not args.no_plots, enable=args.enable, record=not args.no_record,
                     min_applied_percent=args.min_applied_percent, max_missing_percent=args.max_missing_percent)
     m = doc["controllers"][args.controller]
     print(json.dumps({"out": out, "ok": doc["ok"], "rms_error_mm": m["rms_error_mm"],

@@ -44,7 +44,7 @@ def warm_robot(robot: str) -> dict:
     from pose_control.controller_node import ControllerNode
     from pose_control.forward_kinematics_node import ForwardKinematicsNode
     from pose_control.trajectory_node import TrajectoryNode
-    from robot_models.controllers import CONTROLLER_ORDER
+    from robot_models.control import CONTROLLER_ORDER
     from ros_plumbing.node_main import shut_down
     from ros_plumbing.stalls import activity
 
