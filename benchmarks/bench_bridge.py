@@ -260,12 +260,13 @@ def bench_floor(seconds: float) -> dict:
 
 
 # ------------------------------------------------------------------------------ qos
-def bench_qos(seconds: float) -> dict:
+def bench_qos(seconds: float, rounds: int = 4) -> dict:
     """The bridge's joint_states publication at 1 kHz with a best-effort writer and with the
     reliable keep-last-1 writer it uses (ros_plumbing.node_main.served_qos), to a subscriber
     process that is best effort (the stack's nodes in realtime) or reliable (rclpy's default
     QoS, depth 10: robot_state_publisher, ros2 topic echo, user scripts): the loop thread's
-    CPU per tick, the publish call's duration, and the subscriber's CPU per message."""
+    CPU per tick, the publish call's duration, and the subscriber's CPU per message.  The
+    three cases alternate in ``rounds`` windows each, so that they share the machine's mood."""
     import rclpy
     from sensor_msgs.msg import JointState
 
@@ -274,44 +275,62 @@ def bench_qos(seconds: float) -> dict:
     from ros_plumbing.rt import cpu_jiffies, steal_percent
 
     reduce_timer_slack()
-    n = int(seconds * 1000)
+    cases = (("best_effort", "best_effort"), ("reliable", "best_effort"), ("reliable", "reliable"))
+    n = max(int(seconds * 1000 / rounds), 1)
     env = _sub_env()
-    out = {}
+    acc = {c: {"cpu_ns": 0, "calls": [], "sub_s": 0.0, "ticks": 0} for c in cases}
     rclpy.init()
+    subs = {}
     try:
         node = rclpy.create_node("bench_qos_pub")
         w = JointStateWriter(["a", "b"])
-        for writer, reader in (("best_effort", "best_effort"), ("reliable", "best_effort"),
-                               ("reliable", "reliable")):
+        pubs = {}
+        for writer, reader in cases:
             topic = f"/bench_qos_{os.getpid()}_{writer}_{reader}"
-            sub = subprocess.Popen([sys.executable, "-c", _FLOOR_SUB, topic, str(seconds + 6), reader], env=env)
-            pub = node.create_publisher(JointState, topic, served_qos() if writer == "reliable" else stream_qos(False))
-            t_wait = time.monotonic()
-            while pub.get_subscription_count() < 1 and time.monotonic() - t_wait < 30:
-                time.sleep(0.05)
-            time.sleep(1.0)
-            call = np.empty(n)
-            j0, s0 = cpu_jiffies(), _cpu_s(sub.pid)
-            t0, c0 = time.monotonic_ns(), time.thread_time_ns()
-            for k in range(1, n + 1):
-                _sleep_to(t0 + k * 1_000_000)
-                raw = w.fill(k * 1_000_000, [1.0, 2.0], [3.0, 4.0], [5.0, 6.0])
-                a = time.perf_counter_ns()
-                pub.publish(raw)
-                call[k - 1] = (time.perf_counter_ns() - a) / 1e3
-            c1, s1, j1 = time.thread_time_ns(), _cpu_s(sub.pid), cpu_jiffies()
-            node.destroy_publisher(pub)
-            sub.wait(60)
-            out[f"{writer}_writer_{reader}_reader"] = {
-                "loop_us_per_tick": round((c1 - c0) / n / 1e3, 1), "publish_call_us": pct(call),
-                "subscriber_process_us_per_message": round(1e6 * (s1 - s0) / n, 1),
-                "vm_steal_percent": steal_percent(j0, j1)}
+            subs[(writer, reader)] = subprocess.Popen(
+                [sys.executable, "-c", _FLOOR_SUB, topic, str(3 * seconds + 60), reader], env=env)
+            pubs[(writer, reader)] = node.create_publisher(
+                JointState, topic, served_qos() if writer == "reliable" else stream_qos(False))
+        t_wait = time.monotonic()
+        while any(p.get_subscription_count() < 1 for p in pubs.values()) and time.monotonic() - t_wait < 60:
+            time.sleep(0.05)
+        time.sleep(1.0)
+        j0 = cpu_jiffies()
+        for _ in range(rounds):
+            for case in cases:
+                pub, a, sub = pubs[case], acc[case], subs[case]
+                call = np.empty(n)
+                s0 = _cpu_s(sub.pid)
+                t0, c0 = time.monotonic_ns(), time.thread_time_ns()
+                for k in range(1, n + 1):
+                    _sleep_to(t0 + k * 1_000_000)
+                    raw = w.fill(k * 1_000_000, [1.0, 2.0], [3.0, 4.0], [5.0, 6.0])
+                    b = time.perf_counter_ns()
+                    pub.publish(raw)
+                    call[k - 1] = (time.perf_counter_ns() - b) / 1e3
+                a["cpu_ns"] += time.thread_time_ns() - c0
+                time.sleep(0.05)                  # the last messages reach the subscriber
+                a["sub_s"] += _cpu_s(sub.pid) - s0
+                a["calls"].append(call)
+                a["ticks"] += n
+        steal = steal_percent(j0, cpu_jiffies())
         node.destroy_node()
     finally:
         rclpy.try_shutdown()
+        for sub in subs.values():
+            sub.kill()
+            sub.wait()
+    out = {}
+    for (writer, reader), a in acc.items():
+        out[f"{writer}_writer_{reader}_reader"] = {
+            "loop_us_per_tick": round(a["cpu_ns"] / a["ticks"] / 1e3, 1),
+            "publish_call_us": pct(np.concatenate(a["calls"])),
+            "subscriber_process_us_per_message": round(1e6 * a["sub_s"] / a["ticks"], 1)}
+    out["vm_steal_percent"] = steal
     out["note"] = ("a thread sleeping to 1 ms deadlines and publishing a serialized 2-joint JointState, "
                    "thread CPU per tick (sleep and wake-up included) and the publish call's wall time; the "
-                   "subscriber in its own process (EventsExecutor, an empty raw callback)")
+                   f"subscriber in its own process (EventsExecutor, an empty raw callback); {rounds} alternated "
+                   "windows per case")
     return out
 
 

@@ -5,7 +5,7 @@
 
 A publisher process sends ``k`` of the stack's 1 kHz streams, in their five-bar layouts
 (joint_states, pose, desired, effort_command, controller_state, in that order, as the
-bridge and the nodes serialize them, realtime QoS), paced to 1 ms deadlines; the
+bridge and the nodes serialize them, with their QoS in realtime), paced to 1 ms deadlines; the
 recorder runs as its own process (``python -m stack_bringup.record``, exactly the
 ``ros2 run stack_bringup record`` executable) and records them.  For each ``k``, over
 ``--seconds`` after a warm-up:
@@ -72,9 +72,15 @@ for name in sys.argv[4:4 + k]:
         pubs.append((pub, lambda s: js.fill(s, [0.1, 1.5], [0.01, -0.02], [0.03, 0.04])))
     else:
         c = codecs[name]
-        pub = node.create_publisher(Float64MultiArray, name, stream_qos(False))
+        # the nodes' QoS in realtime: controller_state is the controller's reliable monitoring stream
+        qos = stream_qos(True, 200) if name == "controller_state" else stream_qos(False)
+        pub = node.create_publisher(Float64MultiArray, name, qos)
         payload = np.linspace(-1.0, 1.0, c.size)
         pubs.append((pub, lambda s, c=c, p=payload: c.serialized(s, p)))
+t_wait = time.monotonic()
+while any(pub.get_subscription_count() < 1 for pub, _ in pubs) and time.monotonic() - t_wait < 60:
+    time.sleep(0.05)                   # the recorder matched: every message sent can arrive
+time.sleep(0.5)
 print("ready", flush=True)
 t0 = time.monotonic_ns()
 n = int(seconds * 1000)

@@ -13,7 +13,7 @@
 
     python benchmarks/bench_stack.py [--robot fivebar] [--realtime 60] [--lockstep 5]
                                      [--bridge-param realtime_priority:=0] [--floor 10]
-                                     [--param controller:realtime_priority:=40]
+                                     [--param controller:realtime_priority:=40] [--no-record]
 """
 from __future__ import annotations
 
@@ -96,6 +96,8 @@ def main(argv=None) -> int:
     ap.add_argument("--param", action="append", default=[], metavar="NODE:NAME:=VALUE",
                     help="extra parameter of any node for the realtime run, e.g. controller:realtime_priority:=40")
     ap.add_argument("--floor", type=float, default=0.0, help="seconds of a bare 1 kHz loop first (0: skip)")
+    ap.add_argument("--no-record", action="store_true", help="as the bringup's --no-record: the run is not "
+                    "recorded to run.mcap (only controller_state and /diagnostics, in memory, as before 2026-12-16)")
     args = ap.parse_args(argv)
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     os.environ.setdefault("ROS_DOMAIN_ID", "77")
@@ -107,7 +109,7 @@ def main(argv=None) -> int:
         if args.realtime > 0:
             j0 = cpu_jiffies()
             doc = run_stack(args.robot, args.controller, "realtime", args.realtime, os.path.join(tmp, "rt"),
-                            extra=_extra(args), plots=False)
+                            extra=_extra(args), plots=False, record=not args.no_record)
             vm_steal = steal_percent(j0, cpu_jiffies())
             m = doc["controllers"][args.controller]
             bridge = doc["ros"]["diagnostics"].get("hw_bridge", {})
@@ -116,7 +118,8 @@ def main(argv=None) -> int:
                 rt["missed_deadlines_percent"] = round(100.0 * rt["missed_deadlines"] / rt["samples"], 3)
             ctrl, traj, kw = build_run(desc, args.controller, args.realtime, True, 1)
             ref = metrics(run_closed_loop(desc.model, ctrl, traj, **kw))
-            rt.update({"cpu_percent": doc["ros"]["cpu_percent"], "rms_error_mm": m["rms_error_mm"],
+            rt.update({"cpu_percent": doc["ros"]["cpu_percent"], "recorded_to_mcap": not args.no_record,
+                       "cpu_percent_running": doc["ros"].get("cpu_percent_running"), "rms_error_mm": m["rms_error_mm"],
                        "rms_error_mm_inprocess_delay1": ref["rms_error_mm"],
                        "missing_samples": m["missing_samples"], "vm_steal_percent": vm_steal,
                        "executor_scheduling": bridge.get("executor_scheduling"),
@@ -126,7 +129,7 @@ def main(argv=None) -> int:
             out["realtime"] = rt
         if args.lockstep > 0:
             doc = run_stack(args.robot, args.controller, "lockstep", args.lockstep, os.path.join(tmp, "ls"),
-                            plots=False)
+                            plots=False, record=not args.no_record)
             out["lockstep"] = {"samples_per_second": doc["ros"]["samples_per_second"],
                                "wall_time_s": doc["ros"]["wall_time_s"],
                                "cpu_percent": doc["ros"]["cpu_percent"],

@@ -78,13 +78,10 @@ def _install_env(install):
     return env
 
 
-@pytest.mark.parametrize("exe", NODES)
-def test_node_executables_start_from_the_install_and_stop_cleanly(install, exe):
-    env = _install_env(install)
-    path = install / "fivebar_control" / "lib" / "fivebar_control" / exe
-    proc = subprocess.Popen([str(path), "--ros-args", "-r", "__ns:=/colcon_test"], env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    time.sleep(6.0)
+def _run_then_sigint(cmd, env, seconds=6.0):
+    """(alive after ``seconds``, exit code after SIGINT, output) of an executable."""
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    time.sleep(seconds)
     alive = proc.poll() is None
     proc.send_signal(signal.SIGINT)
     try:
@@ -92,8 +89,15 @@ def test_node_executables_start_from_the_install_and_stop_cleanly(install, exe):
     except subprocess.TimeoutExpired:
         proc.kill()
         out, _ = proc.communicate()
+    return alive, proc.returncode, out
+
+
+@pytest.mark.parametrize("exe", NODES)
+def test_node_executables_start_from_the_install_and_stop_cleanly(install, exe):
+    path = install / "fivebar_control" / "lib" / "fivebar_control" / exe
+    alive, code, out = _run_then_sigint([str(path), "--ros-args", "-r", "__ns:=/colcon_test"], _install_env(install))
     assert alive, f"{exe} exited early:\n{out[-2000:]}"
-    assert proc.returncode == 0, f"{exe} exit code {proc.returncode}:\n{out[-2000:]}"
+    assert code == 0, f"{exe} exit code {code}:\n{out[-2000:]}"
 
 
 def test_record_from_the_install_writes_a_bag_on_sigint(install, tmp_path):
@@ -102,19 +106,11 @@ def test_record_from_the_install_writes_a_bag_on_sigint(install, tmp_path):
     closes the file."""
     from mcap.reader import make_reader
 
-    env = _install_env(install)
     out = tmp_path / "empty.mcap"
-    proc = subprocess.Popen([str(install / "stack_bringup" / "lib" / "stack_bringup" / "record"), "--ros-args",
-                             "-r", "__ns:=/colcon_test", "-p", f"output:={out}"], env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    time.sleep(6.0)
-    proc.send_signal(signal.SIGINT)
-    try:
-        log, _ = proc.communicate(timeout=20)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        log, _ = proc.communicate()
-    assert proc.returncode == 0, log[-2000:]
+    alive, code, log = _run_then_sigint([str(install / "stack_bringup" / "lib" / "stack_bringup" / "record"),
+                                         "--ros-args", "-r", "__ns:=/colcon_test", "-p", f"output:={out}"],
+                                        _install_env(install))
+    assert alive and code == 0, log[-2000:]
     with open(out, "rb") as fh:
         summary = make_reader(fh).get_summary()
     topics = {c.topic for c in summary.channels.values()}

@@ -37,11 +37,8 @@ STEAL_LIMIT_PERCENT = 3.0
 
 
 def env(domain):
-    e = dict(os.environ)
-    e["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    e["ROS_DOMAIN_ID"] = str(domain)
-    e["PYTHONUNBUFFERED"] = "1"
-    return e
+    return {**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "ROS_DOMAIN_ID": str(domain),
+            "PYTHONUNBUFFERED": "1"}
 
 
 def bringup(out, domain, mode, duration, *extra):

@@ -3,14 +3,8 @@ robot_state_publisher with urdf/fivebar.urdf on /fivebar/configuration, and RViz
 (the robot model from /fivebar/robot_description; a MarkerArray display of /fivebar/markers, which
 the forward_kinematics node publishes without robot_state_publisher, is in the config, off).
 """
-import os
-
-from ament_index_python.packages import get_package_share_directory
-
 from stack_bringup.launch_description import view_launch_description
 
 
 def generate_launch_description():
-    share = get_package_share_directory("fivebar_control")
-    return view_launch_description("fivebar", os.path.join(share, "urdf", "fivebar.urdf"),
-                                   os.path.join(share, "rviz", "fivebar.rviz"))
+    return view_launch_description("fivebar", "fivebar_control")

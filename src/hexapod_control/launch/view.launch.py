@@ -3,14 +3,8 @@ robot_state_publisher with urdf/hexapod.urdf on /hexapod/configuration, and RViz
 (the robot model from /hexapod/robot_description; a MarkerArray display of /hexapod/markers, which
 the forward_kinematics node publishes without robot_state_publisher, is in the config, off).
 """
-import os
-
-from ament_index_python.packages import get_package_share_directory
-
 from stack_bringup.launch_description import view_launch_description
 
 
 def generate_launch_description():
-    share = get_package_share_directory("hexapod_control")
-    return view_launch_description("hexapod", os.path.join(share, "urdf", "hexapod.urdf"),
-                                   os.path.join(share, "rviz", "hexapod.rviz"))
+    return view_launch_description("hexapod", "hexapod_control")

@@ -37,17 +37,24 @@ def stack_launch_description(robot: str, package: str, backend: str, params_file
     return LaunchDescription(args + nodes)
 
 
-def view_launch_description(robot: str, urdf_file: str, rviz_file: str):
-    """robot_state_publisher on the forward-kinematics node's ``configuration`` (its joint
-    values are the URDF's; reliable, so robot_state_publisher's default-QoS subscription is
-    served) and RViz with the robot's config.  Arguments: ``rviz`` (true | false).  The stack
-    itself runs beside it (sim.launch.py / hardware.launch.py, or the bringup)."""
+def view_launch_description(robot: str, package: str):
+    """robot_state_publisher with ``package``'s urdf/<robot>.urdf on the forward-kinematics
+    node's ``configuration`` (its joint values are the URDF's; reliable, so
+    robot_state_publisher's default-QoS subscription is served) and RViz with its
+    rviz/<robot>.rviz.  Arguments: ``rviz`` (true | false).  The stack itself runs beside it
+    (sim.launch.py / hardware.launch.py, or the bringup)."""
+    import os
+
+    from ament_index_python.packages import get_package_share_directory
     from launch import LaunchDescription
     from launch.actions import DeclareLaunchArgument
     from launch.conditions import IfCondition
     from launch.substitutions import LaunchConfiguration
     from launch_ros.actions import Node
 
+    share = get_package_share_directory(package)
+    urdf_file = os.path.join(share, "urdf", f"{robot}.urdf")
+    rviz_file = os.path.join(share, "rviz", f"{robot}.rviz")
     with open(urdf_file, encoding="utf-8") as fh:
         description = fh.read()
     return LaunchDescription([
