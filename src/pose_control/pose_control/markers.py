@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 
-from geometry_msgs.msg import Point, Quaternion, Vector3
+from geometry_msgs.msg import Vector3
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
@@ -28,21 +28,22 @@ _SHAPES = {"cylinder": Marker.CYLINDER, "box": Marker.CUBE, "sphere": Marker.SPH
 
 
 def quaternion(R) -> tuple[float, float, float, float]:
-    """(x, y, z, w) of a rotation matrix (Shepperd's method, w >= 0)."""
-    m00, m11, m22 = R[0, 0], R[1, 1], R[2, 2]
+    """(x, y, z, w) of a rotation matrix (nested lists or an array; Shepperd's method, w >= 0)."""
+    R = [list(row) for row in R]
+    m00, m11, m22 = R[0][0], R[1][1], R[2][2]
     tr = m00 + m11 + m22
     if tr > 0:
         s = 2.0 * math.sqrt(1.0 + tr)
-        q = ((R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s, 0.25 * s)
+        q = ((R[2][1] - R[1][2]) / s, (R[0][2] - R[2][0]) / s, (R[1][0] - R[0][1]) / s, 0.25 * s)
     elif m00 > m11 and m00 > m22:
         s = 2.0 * math.sqrt(1.0 + m00 - m11 - m22)
-        q = (0.25 * s, (R[0, 1] + R[1, 0]) / s, (R[0, 2] + R[2, 0]) / s, (R[2, 1] - R[1, 2]) / s)
+        q = (0.25 * s, (R[0][1] + R[1][0]) / s, (R[0][2] + R[2][0]) / s, (R[2][1] - R[1][2]) / s)
     elif m11 > m22:
         s = 2.0 * math.sqrt(1.0 + m11 - m00 - m22)
-        q = ((R[0, 1] + R[1, 0]) / s, 0.25 * s, (R[1, 2] + R[2, 1]) / s, (R[0, 2] - R[2, 0]) / s)
+        q = ((R[0][1] + R[1][0]) / s, 0.25 * s, (R[1][2] + R[2][1]) / s, (R[0][2] - R[2][0]) / s)
     else:
         s = 2.0 * math.sqrt(1.0 + m22 - m00 - m11)
-        q = ((R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, 0.25 * s, (R[1, 0] - R[0, 1]) / s)
+        q = ((R[0][2] + R[2][0]) / s, (R[1][2] + R[2][1]) / s, 0.25 * s, (R[1][0] - R[0][1]) / s)
     return q if q[3] >= 0 else tuple(-x for x in q)
 
 
@@ -94,8 +95,8 @@ class MarkerPublisher:
         poses = self.view.visual_poses(self.view.frames(values))
         for mk, (_, T) in zip(self.msg.markers, poses):
             mk.header.stamp = stamp
-            mk.pose.position = Point(x=float(T[0, 3]), y=float(T[1, 3]), z=float(T[2, 3]))
-            x, y, z, w = quaternion(T[:3, :3])
-            mk.pose.orientation = Quaternion(x=float(x), y=float(y), z=float(z), w=float(w))
+            p, o = mk.pose.position, mk.pose.orientation
+            p.x, p.y, p.z = T[:3, 3].tolist()
+            o.x, o.y, o.z, o.w = quaternion(T[:3, :3].tolist())
         self.pub.publish(self.msg)
         self.published += 1

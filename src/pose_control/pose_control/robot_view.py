@@ -83,19 +83,34 @@ class RobotView:
             values = dict(zip(self.configuration_names, values))
         out = {self.base: np.eye(4)}
         vals = dict(values)
-        for j in self.joints:
+        for j, origin in zip(self.joints, self._origins()):
             q = 0.0
             if j.mimic is not None:
                 q = vals[j.mimic[0]] * j.mimic[1]
             elif j.type != "fixed":
                 q = vals[j.name]
             vals[j.name] = q
-            out[j.child] = out[j.parent] @ _origin(j.xyz, j.rpy) @ _motion(j, q)
+            T = out[j.parent] @ origin
+            out[j.child] = T if j.type == "fixed" else T @ _motion(j, q)
         return out
 
     def visual_poses(self, frames: dict) -> list[tuple[Visual, np.ndarray]]:
         """(visual, its 4x4 pose) of every visual, for the frames of :meth:`frames`."""
-        return [(v, frames[link] @ _origin(v.xyz, v.rpy)) for link, vis in self.links.items() for v in vis]
+        return [(v, frames[link] @ origin) for link, v, origin in self._visual_origins()]
+
+    def _origins(self) -> list[np.ndarray]:
+        """The joints' fixed transforms, computed once (the markers pose the tree at 20 Hz)."""
+        cached = self.__dict__.get("_joint_origins")
+        if cached is None:
+            cached = self._joint_origins = [_origin(j.xyz, j.rpy) for j in self.joints]
+        return cached
+
+    def _visual_origins(self) -> list[tuple[str, Visual, np.ndarray]]:
+        cached = self.__dict__.get("_vis_origins")
+        if cached is None:
+            cached = self._vis_origins = [(link, v, _origin(v.xyz, v.rpy)) for link, vis in self.links.items()
+                                          for v in vis]
+        return cached
 
     # ------------------------------------------------------------------- URDF
     def urdf(self) -> str:
@@ -180,10 +195,18 @@ def _origin(xyz, rpy) -> np.ndarray:
     return T
 
 
+_AXES = {(1.0, 0.0, 0.0): (1, 2), (0.0, 1.0, 0.0): (2, 0), (0.0, 0.0, 1.0): (0, 1)}
+
+
 def _motion(j: Joint, q: float) -> np.ndarray:
     T = np.eye(4)
     axis = np.asarray(j.axis, dtype=float)
-    if j.type in ("revolute", "continuous"):
+    plane = _AXES.get(tuple(float(a) for a in j.axis))
+    if j.type in ("revolute", "continuous") and plane is not None:
+        a, b = plane                         # rotation about a coordinate axis: the plane it turns
+        c, s = math.cos(q), math.sin(q)
+        T[a, a], T[a, b], T[b, a], T[b, b] = c, -s, s, c
+    elif j.type in ("revolute", "continuous"):
         x, y, z = axis
         c, s, C = math.cos(q), math.sin(q), 1.0 - math.cos(q)
         T[:3, :3] = [[c + x * x * C, x * y * C - z * s, x * z * C + y * s],
