@@ -170,6 +170,9 @@ def test_record_closes_the_file_on_sigterm_and_a_kill_leaves_its_complete_chunks
     closed, killed = tmp_path / "closed.mcap", tmp_path / "killed.mcap"
     recs = [_start("stack_bringup.record", domain, "-p", f"output:={p}", "-p", f"chunk_size:={chunk}",
                    "-p", "flush_period:=0.0", "-p", "mode:=realtime") for p in (closed, killed)]
+    # a topic that is not one of the stack's: subscribed once it appears, with its publishers' QoS
+    recs.append(_start("stack_bringup.record", domain, "-p", f"output:={tmp_path / 'rosout.mcap'}",
+                       "-p", 'topics:=["/rosout"]'))
     bridge = _start("hw_bridge.bridge_node", domain, "-p", "mode:=realtime")
     procs = [*recs, bridge]
     try:
@@ -180,8 +183,10 @@ def test_record_closes_the_file_on_sigterm_and_a_kill_leaves_its_complete_chunks
         assert killed.stat().st_size > 6 * chunk, _output(recs[1])
         recs[1].send_signal(signal.SIGKILL)
         recs[0].send_signal(signal.SIGTERM)
+        recs[2].send_signal(signal.SIGINT)
         assert recs[1].wait(20) == -signal.SIGKILL
         assert recs[0].wait(30) == 0, _output(recs[0])
+        assert recs[2].wait(30) == 0, _output(recs[2])
     finally:
         for p in procs:
             if p.poll() is None:
@@ -202,6 +207,15 @@ def test_record_closes_the_file_on_sigterm_and_a_kill_leaves_its_complete_chunks
     js = [m for m in msgs if m.channel.topic == "/fivebar/joint_states"]
     assert js and np.all(np.diff([stamp_of(m.decoded_message) for m in js]) > 0)
     assert any(m.channel.topic == "/fivebar/bridge_state" for m in msgs)       # transient local: the current state
+
+    # the discovered topic: rcl_interfaces/Log, reliable and transient local as /rosout is offered
+    with open(tmp_path / "rosout.mcap", "rb") as fh:
+        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+        (ch,) = reader.get_summary().channels.values()
+        logs = [m.decoded_message for m in reader.iter_decoded_messages()]
+    assert ch.topic == "/rosout" and reader.get_summary().schemas[ch.schema_id].name == "rcl_interfaces/msg/Log"
+    assert yaml.safe_load(ch.metadata["offered_qos_profiles"])[0]["durability"] == "transient_local"
+    assert any("hw_bridge" in log.name for log in logs)
 
     # killed: no footer; read linearly, every complete chunk, the tail cut mid-chunk at most
     with open(killed, "rb") as fh:
