@@ -35,6 +35,7 @@ import os
 import threading
 import time
 
+from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -118,7 +119,8 @@ class Record(Node):
     # ----------------------------------------------------------- parameters
     def _from_parameters(self):
         mode, reliable = params.declare_mode(self)
-        topics = self.declare_parameter("topics", list(DEFAULT_TOPICS)).value
+        topics = self.declare_parameter("topics", list(DEFAULT_TOPICS), ParameterDescriptor(
+            description="Topics to record, relative to the namespace (default: all of the stack's).")).value
         output = params.declare(self, "output", "", "The MCAP file to write (empty: record_<date>_<time>.mcap "
                                 "in the working directory).")
         chunk_size = params.declare(self, "chunk_size", 512 * 1024, "Chunk size [bytes]: a chunk is written "
@@ -128,7 +130,8 @@ class Record(Node):
                                       "often [s] (0: only when full).", lo=0.0, hi=3600.0)
         compression = params.declare(self, "compression", "zstd", "Chunk compression.",
                                      choices=("zstd", "lz4", "none"))
-        custom = self.declare_parameter("custom_data", Parameter.Type.STRING_ARRAY).value or []
+        custom = self.declare_parameter("custom_data", Parameter.Type.STRING_ARRAY, ParameterDescriptor(
+            description="key=value strings stored with the recording (rosbag2's custom data).")).value or []
         info = {}
         for item in custom:
             key, sep, value = str(item).partition("=")
