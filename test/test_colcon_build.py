@@ -90,25 +90,32 @@ def test_node_executables_start_from_the_install_without_compiling_and_stop_clea
     assert stats["jit_compilations_after_start"] == 0, stats
 
 
-def test_record_from_the_install_writes_a_bag_on_sigint(install, tmp_path):
+def test_record_from_the_install_writes_a_bag_on_sigint(install, tmp_path, bench_startup):
     """`ros2 run stack_bringup record` from the install: the message definitions are found
     with the install's environment (AMENT_PREFIX_PATH of this workspace only), and SIGINT
     closes the file."""
     from mcap.reader import make_reader
 
-    env = _install_env(install)
     out = tmp_path / "empty.mcap"
-    proc = subprocess.Popen([str(install / "stack_bringup" / "lib" / "stack_bringup" / "record"), "--ros-args",
-                             "-r", "__ns:=/colcon_test", "-p", f"output:={out}"], env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    time.sleep(6.0)
-    proc.send_signal(signal.SIGINT)
-    try:
-        log, _ = proc.communicate(timeout=20)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        log, _ = proc.communicate()
-    assert proc.returncode == 0, log[-2000:]
+    logfile = tmp_path / "record.log"
+    with open(logfile, "w") as fh:
+        proc = subprocess.Popen([str(install / "stack_bringup" / "lib" / "stack_bringup" / "record"), "--ros-args",
+                                 "-r", "__ns:=/colcon_test", "-p", f"output:={out}"],
+                                env=bench_startup.install_env(install, 160 + os.getpid() % 10),
+                                stdout=fh, stderr=subprocess.STDOUT, text=True)
+        t_end = time.monotonic() + 120
+        while proc.poll() is None and "started in" not in logfile.read_text() and time.monotonic() < t_end:
+            time.sleep(0.1)
+        time.sleep(1.0)
+        alive = proc.poll() is None
+        proc.send_signal(signal.SIGINT)
+        try:
+            code = proc.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            code = proc.wait()
+    log = logfile.read_text()
+    assert alive and code == 0, log[-2000:]
     with open(out, "rb") as fh:
         summary = make_reader(fh).get_summary()
     topics = {c.topic for c in summary.channels.values()}
