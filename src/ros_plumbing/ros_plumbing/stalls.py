@@ -366,6 +366,12 @@ class StallTracker:
         self._watcher.start()
 
     def _watch_loop(self) -> None:
+        # started by the loop thread, so it inherits the loop's OS name and SCHED_FIFO
+        # priority: name it, and run it just below the loop (it must not compete with it)
+        from .rt import name_thread, set_realtime_priority
+        name_thread("stall_watch")
+        if os.sched_getscheduler(0) == os.SCHED_FIFO:
+            set_realtime_priority(max(os.sched_getparam(0).sched_priority - 5, 1))
         me = threading.get_ident()
         loop = self._loop_thread
         period = self._watch_ns / 1e9
