@@ -364,7 +364,7 @@ def run_stack(robot: str, controller: str, mode: str, duration: float, out: str,
             # the bridge last, once the recorder is matched with the controller's state stream:
             # a volatile stream gives a late subscriber nothing of what was sent before, and a
             # record that starts late would silently be a different run
-            why = wait_for_publisher(recorder, "controller_state", stack, timeout=60.0, stop=finished.done)
+            why = wait_for_publisher(recorder, "controller_state", stack, timeout=180.0, stop=finished.done)
             if why:
                 if why != "stopped":
                     outcome.fail(why)
