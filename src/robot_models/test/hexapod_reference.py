@@ -69,36 +69,6 @@ def analytic_jacobian_thesis(model, rho) -> np.ndarray:
 
 
 def body_frames(model, rho) -> list[dict]:
-    """Every rigid body at configuration rho: name, mass, CoM (3,), rotation (3, 3)
-    and inertia about the CoM in body axes (3, 3).  Plain numpy from the geometry,
-    independent of the Jacobians (the tests differentiate it numerically)."""
-    rho = as_vector(rho, 9, "rho")
-    p = model.params
-    P, N, T, sc, _ = model._legs(rho)
-    rin = p.L_B / (2 * math.sqrt(3))
-    bodies = []
-    for i in range(3):
-        X, Y = _XR[i], _YR[i]
-        B = -rin * Y
-        qbar = sc[i, 1]
-        alpha = math.asin(qbar / (2 * p.L))
-        Rc = np.column_stack([X, N[i], T[i]])            # R_Ti Rx(phi_i)
-        for side, (j, sgn) in enumerate(((2 * i, -1.0), (2 * i + 1, 1.0))):
-            D = B + sgn * rho[j] * X
-            a = sgn * alpha                               # Rz(-alpha) / Rz(+alpha)
-            Rz = np.array([[math.cos(a), -math.sin(a), 0], [math.sin(a), math.cos(a), 0], [0, 0, 1]])
-            Rl = Rc @ Rz                                  # leg axis = column 1
-            com = D + p.leg_com_from_U * Rl[:, 1]
-            bodies.append(dict(name=f"leg{j}", mass=p.leg_mass, com=com, R=Rl,
-                               I=np.diag([p.leg_I_transverse, p.leg_I_axial, p.leg_I_transverse])))
-            bodies.append(dict(name=f"carriage{j}", mass=p.carriage_mass + p.ucross_mass, com=D,
-                               R=np.column_stack([X, Y, [0, 0, 1]]), I=np.zeros((3, 3))))
-            bodies.append(dict(name=f"ucross{j}", mass=0.0, com=D, R=Rc,
-                               I=np.diag([p.ucross_I_axis, 0.0, 0.0])))
-            bodies.append(dict(name=f"rotor{j}", mass=p.rotor_inertia * p.transmission ** 2, com=D,
-                               R=np.eye(3), I=np.zeros((3, 3))))
-    R, rF = _platform(P, p.L_P, p.H_PQ)
-    bodies.append(dict(name="platform", mass=p.platform_mass, com=rF - p.platform_com_below_F * R[:, 2],
-                       R=R, I=np.diag([p.platform_I_transverse, p.platform_I_transverse,
-                                       p.platform_I_axial])))
-    return bodies
+    """The model's own ``Hexapod.body_frames`` (plain numpy from the geometry, independent
+    of the Jacobians): kept here under its old name for the tests."""
+    return model.body_frames(rho)

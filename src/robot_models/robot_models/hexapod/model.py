@@ -11,7 +11,7 @@ from ..layout import CS, GS, MS
 from ..projection import joint_from_pose
 from .dynamics import LIN_PARAMS, N_THETA, _dynamics, accel_kernel, regressor_kernel
 from .kernels import MARGIN_NAMES, pose_kernel, state_kernel, terms_kernel
-from .kinematics import (_REASONS, NUMERICAL_FLOOR, OK, RAIL_LIMIT, UNREACHABLE, _constraint_jacobian, _dk_solve,
+from .kinematics import (_XR, _YR, _REASONS, NUMERICAL_FLOOR, OK, RAIL_LIMIT, UNREACHABLE, _constraint_jacobian, _dk_solve,
                          _euler_zyx, _ik, _leg_buffers, _leg_rates, _legs, _platform, _platform_points, _rot_zyx)
 from .parameters import (I_DC, I_GRAV, I_GUESS, I_H, I_ILA, I_ILT, I_IPA, I_IPT, I_IU, I_L, I_LB, I_LCL, I_LP,
                          I_MAXIT, I_MC, I_ML, I_MP, I_PH, I_QH, I_QHI, I_QLO, I_TOL, NP, HexapodParams)
@@ -276,6 +276,41 @@ class Hexapod(RobotModel):
         """0R_F (5.15-5.17) at configuration rho."""
         P, *_ = self._legs(as_vector(rho, 9, "rho"))
         return _platform(P, self.params.L_P, self.params.H_PQ)[0]
+
+    def body_frames(self, rho) -> list[dict]:
+        """Every rigid body at configuration rho: name, mass, CoM (3,), rotation (3, 3)
+        and inertia about the CoM in body axes (3, 3).  Plain numpy from the geometry,
+        independent of the Jacobians (the tests differentiate it numerically)."""
+        rho = as_vector(rho, 9, "rho")
+        p = self.params
+        P, N, T, sc, _ = self._legs(rho)
+        rin = p.L_B / (2 * math.sqrt(3))
+        bodies = []
+        for i in range(3):
+            X, Y = _XR[i], _YR[i]
+            B = -rin * Y
+            qbar = sc[i, 1]
+            alpha = math.asin(qbar / (2 * p.L))
+            Rc = np.column_stack([X, N[i], T[i]])            # R_Ti Rx(phi_i)
+            for side, (j, sgn) in enumerate(((2 * i, -1.0), (2 * i + 1, 1.0))):
+                D = B + sgn * rho[j] * X
+                a = sgn * alpha                               # Rz(-alpha) / Rz(+alpha)
+                Rz = np.array([[math.cos(a), -math.sin(a), 0], [math.sin(a), math.cos(a), 0], [0, 0, 1]])
+                Rl = Rc @ Rz                                  # leg axis = column 1
+                com = D + p.leg_com_from_U * Rl[:, 1]
+                bodies.append(dict(name=f"leg{j}", mass=p.leg_mass, com=com, R=Rl,
+                                   I=np.diag([p.leg_I_transverse, p.leg_I_axial, p.leg_I_transverse])))
+                bodies.append(dict(name=f"carriage{j}", mass=p.carriage_mass + p.ucross_mass, com=D,
+                                   R=np.column_stack([X, Y, [0, 0, 1]]), I=np.zeros((3, 3))))
+                bodies.append(dict(name=f"ucross{j}", mass=0.0, com=D, R=Rc,
+                                   I=np.diag([p.ucross_I_axis, 0.0, 0.0])))
+                bodies.append(dict(name=f"rotor{j}", mass=p.rotor_inertia * p.transmission ** 2, com=D,
+                                   R=np.eye(3), I=np.zeros((3, 3))))
+        R, rF = _platform(P, p.L_P, p.H_PQ)
+        bodies.append(dict(name="platform", mass=p.platform_mass, com=rF - p.platform_com_below_F * R[:, 2],
+                           R=R, I=np.diag([p.platform_I_transverse, p.platform_I_transverse,
+                                           p.platform_I_axial])))
+        return bodies
 
     def _legs(self, rho):
         P, N, T, sc, JP = _leg_buffers()
