@@ -13,7 +13,6 @@ import math
 import numpy as np
 
 from robot_models.base import as_vector
-from robot_models.hexapod.kinematics import _XR, _YR, _platform
 
 
 def skew(v) -> np.ndarray:
