@@ -59,16 +59,11 @@ def test_documented_executables_exist(install):
     assert list((install / "robot_models").rglob("robots/fivebar.yaml"))
 
 
-@pytest.mark.parametrize("exe", NODES)
-def test_node_executables_start_from_the_install_without_compiling_and_stop_cleanly(install, exe, tmp_path,
-                                                                                     bench_startup):
-    env = bench_startup.install_env(install, 150 + os.getpid() % 10)
-    path = install / "fivebar_control" / "lib" / "fivebar_control" / exe
-    log = tmp_path / f"{exe}.log"
+def _start_then_sigint(cmd, env, log):
+    """Run an installed executable until the end of its start-up (node_main logs "started
+    in"; at most 120 s), one second more, then SIGINT: (alive then, exit code, output)."""
     with open(log, "w") as fh:
-        proc = subprocess.Popen([str(path), "--ros-args", "-r", "__ns:=/colcon_test"], env=env,
-                                stdout=fh, stderr=subprocess.STDOUT, text=True)
-        # until the end of its start-up (node_main logs "started in"), then one second more
+        proc = subprocess.Popen(cmd, env=env, stdout=fh, stderr=subprocess.STDOUT, text=True)
         t_end = time.monotonic() + 120
         while proc.poll() is None and "started in" not in log.read_text() and time.monotonic() < t_end:
             time.sleep(0.1)
@@ -76,16 +71,25 @@ def test_node_executables_start_from_the_install_without_compiling_and_stop_clea
         alive = proc.poll() is None
         proc.send_signal(signal.SIGINT)
         try:
-            proc.wait(timeout=20)
+            code = proc.wait(timeout=20)
         except subprocess.TimeoutExpired:
             proc.kill()
-            proc.wait()
-    out = log.read_text()
+            code = proc.wait()
+    return alive, code, log.read_text()
+
+
+@pytest.mark.parametrize("exe", NODES)
+def test_node_executables_start_from_the_install_without_compiling_and_stop_cleanly(install, exe, tmp_path,
+                                                                                     bench_startup):
+    path = install / "fivebar_control" / "lib" / "fivebar_control" / exe
+    alive, code, out = _start_then_sigint([str(path), "--ros-args", "-r", "__ns:=/colcon_test"],
+                                          bench_startup.install_env(install, 150 + os.getpid() % 10),
+                                          tmp_path / f"{exe}.log")
     assert alive, f"{exe} exited early:\n{out[-2000:]}"
-    assert proc.returncode == 0, f"{exe} exit code {proc.returncode}:\n{out[-2000:]}"
+    assert code == 0, f"{exe} exit code {code}:\n{out[-2000:]}"
     stats = json.loads(next(line for line in out.splitlines() if line.startswith("process-stats: "))[15:])
     print(f"{exe}: started in {stats['start_up_s']} s from the fresh install, compiled {stats['jit_compiled']}")
-    uncacheable = [n for n in stats["jit_compiled"] if not n.startswith("robot_models.integrators.rk4_stepper.")]
+    uncacheable = [n for n in stats["jit_compiled"] if not n.startswith("robot_models.integrators.rk4_system.")]
     assert uncacheable == [], f"{exe} compiled kernels at start-up that the build should have cached"
     assert stats["jit_compilations_after_start"] == 0, stats
 
@@ -97,24 +101,10 @@ def test_record_from_the_install_writes_a_bag_on_sigint(install, tmp_path, bench
     from mcap.reader import make_reader
 
     out = tmp_path / "empty.mcap"
-    logfile = tmp_path / "record.log"
-    with open(logfile, "w") as fh:
-        proc = subprocess.Popen([str(install / "stack_bringup" / "lib" / "stack_bringup" / "record"), "--ros-args",
-                                 "-r", "__ns:=/colcon_test", "-p", f"output:={out}"],
-                                env=bench_startup.install_env(install, 160 + os.getpid() % 10),
-                                stdout=fh, stderr=subprocess.STDOUT, text=True)
-        t_end = time.monotonic() + 120
-        while proc.poll() is None and "started in" not in logfile.read_text() and time.monotonic() < t_end:
-            time.sleep(0.1)
-        time.sleep(1.0)
-        alive = proc.poll() is None
-        proc.send_signal(signal.SIGINT)
-        try:
-            code = proc.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            code = proc.wait()
-    log = logfile.read_text()
+    alive, code, log = _start_then_sigint([str(install / "stack_bringup" / "lib" / "stack_bringup" / "record"),
+                                           "--ros-args", "-r", "__ns:=/colcon_test", "-p", f"output:={out}"],
+                                          bench_startup.install_env(install, 160 + os.getpid() % 10),
+                                          tmp_path / "record.log")
     assert alive and code == 0, log[-2000:]
     with open(out, "rb") as fh:
         summary = make_reader(fh).get_summary()
