@@ -51,9 +51,10 @@ def test_a_run_where_the_bridge_took_the_robot_from_the_controller_is_no_ok_run(
     """The bridge's protection trips mid-run (a velocity limit below the trajectory's
     joint speeds): the bringup's report and exit code say the run failed, and why."""
     doc = bringup(tmp_path, 79, extra=["bridge:protection.velocity_limit:=[0.05, 0.05]"], returncode=1)
-    assert doc["error"].startswith("the bridge took the robot from the controller: fault: protection: joint q"), \
-        doc["error"]
-    assert "beyond its limit 0.05" in doc["error"]
+    # the bringup stops the run at the bridge's fault (bridge_state) and names it; had the
+    # run ended first, the report's check of the counters would say "the bridge took ..."
+    assert doc["ok"] is False and doc["exit_code"] == 1
+    assert "fault: protection: joint q" in doc["error"] and "beyond its limit 0.05" in doc["error"], doc["error"]
     assert doc["ros"]["diagnostics"]["hw_bridge"]["protection_trips"] == "1"
 
 
