@@ -98,6 +98,8 @@ class Recorder(Node):
         if self.t0 is None and st.started:
             # the experiment's first sample: what came before it was the hold
             self.t0 = st.t0_ns
+            # the bringup's stall check counts from here until the first recorded sample
+            self.last_arrival = max(self.last_arrival, time.monotonic())
             pending, self._pending = list(self._pending), collections.deque()
             for stamp, data in sorted(pending, key=lambda p: p[0]):
                 self._add(stamp, data)
