@@ -238,7 +238,7 @@ def test_hardware_backend_against_an_emulated_daq_on_a_virtual_bus(fivebar, chan
         assert wait_for(lambda: len(ctl.received) > 20, 30)
         assert node.core.snapshot()["counters"]["commands_applied"] == 0 and not dev.effort.any()
         # bridge_state: the other nodes see a disabled bridge that applies nothing
-        assert wait_for(lambda: ctl.link and ctl.link[-1].state == "disabled", 10)
+        assert wait_for(lambda: ctl.link and ctl.link[-1].state == "disabled", 10), ctl.link[-1:]
         assert not ctl.link[-1].closed and ctl.link[-1].epoch == 0 and ctl.link[-1].applied_ns == -1
         assert ctl.call(f"{ns}/enable").success
         assert wait_for(lambda: dev.effort.any(), 10)
