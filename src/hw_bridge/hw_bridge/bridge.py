@@ -252,6 +252,7 @@ class BridgeCore:
         self.state = DISABLED
         self.reason = "not started"
         self._k = -1                      # sample being served (last SYNC sent)
+        self._applied_before_k = 0        # commands_applied when sample _k's period began
         self._k_last_published = None
         self._accept_from_k = 0
         self._enable_k = 0
@@ -603,7 +604,11 @@ class BridgeCore:
         """What the other nodes need to know (ros_plumbing.bridge_state): the state, the
         sample, the stamp from which commands are accepted, the last applied command's
         stamp, whether the loop is closed (a command of one of the last
-        ``APPLYING_WINDOW`` samples was applied while enabled) and the enable epoch."""
+        ``APPLYING_WINDOW`` samples was applied while enabled) and the enable epoch.
+        ``commands_applied`` counts the commands applied before sample k's period began,
+        so that two states give the commands applied in the periods between their samples
+        exactly (the live counter, read in the middle of a period, may or may not hold
+        that period's command yet: lockstep runs read 100.1 % or 99.9 %)."""
         with self._lock:
             k = self._k
             applied = self._last_cmd_stamp
@@ -611,7 +616,7 @@ class BridgeCore:
                         and applied >= self._stamp(k - APPLYING_WINDOW))
             return {"state": STATE_NAMES[self.state], "reason": self.reason, "sample": k,
                     "accept_from_ns": self._stamp(self._accept_from_k), "applied_ns": -1 if applied is None else applied,
-                    "applying": applying, "commands_applied": self.c["commands_applied"], "epoch": self._epoch}
+                    "applying": applying, "commands_applied": self._applied_before_k, "epoch": self._epoch}
 
     @property
     def state_name(self) -> str:
@@ -876,6 +881,7 @@ class BridgeCore:
     def _prepare(self, k: int, now: int) -> None:
         """Before SYNC(k): timeout check, keep-alive command set, heartbeat (under the lock)."""
         self._k = k
+        self._applied_before_k = self.c["commands_applied"]
         # auto-enable: lockstep before SYNC(0) (the DAQ's watchdog counts periods there);
         # realtime once a sample has been published, so that first-call costs (the first
         # publish, ...) are paid while the DAQ is still disabled and its watchdog idle

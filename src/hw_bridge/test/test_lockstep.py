@@ -181,3 +181,37 @@ def test_lockstep_ignores_commands_for_other_samples_and_times_out(pair):
     assert snap["counters"]["lockstep_timeouts"] >= 2 and snap["state"] == "timeout"
     assert core.submit(core.stamp_of(core.k), np.zeros(6)) == ""           # resumes with a fresh one
     assert core.state_name == "enabled"
+
+
+
+def test_link_state_counts_the_commands_of_the_periods_before_its_sample(pair):
+    """bridge_state's ``commands_applied`` may be read at any point of a period; it counts
+    the commands applied before the period of its ``sample`` began, so that the difference
+    of two states is the commands applied over the periods between them: 100 % in lockstep
+    whether a state was read before or after the period's command (the bringup's figure)."""
+    import threading
+
+    steps = 60
+    states = []
+    done = threading.Event()
+    holder = {}
+
+    def on_sample(s):
+        core = holder["core"]
+        if s.k >= steps:
+            done.set()
+            return
+        before = core.link_state()
+        core.submit(s.stamp_ns, np.full(2, 0.01))
+        states.append((s.k, before, core.link_state()))
+
+    core, dev, sniffer = pair(lockstep=True, auto_enable=True, on_sample=on_sample, start=False)
+    holder["core"] = core
+    core.start()
+    assert done.wait(120), f"only {len(states)} samples"
+    core.stop()
+    assert core.snapshot()["counters"]["commands_applied"] >= steps      # the commands were applied
+    for k, before, after in states:
+        assert before["sample"] == after["sample"] == k
+        # enabled before SYNC(0): the commands of samples 0..k-1 were applied before period k
+        assert before["commands_applied"] == after["commands_applied"] == k, (k, before, after)

@@ -8,11 +8,12 @@ local (depth 1), so a node that starts late gets the current state at once:
               (yet) applying, disabled, timeout or e-stop; ERROR: fault
 * ``name``    the bridge's node name, ``message`` ``"<state>: <reason>"``
 * ``values``  ``state`` (disabled | enabled | timeout | estop | fault), ``reason``,
-              ``sample`` (the last sample k published), ``accept_from_ns`` (commands
+              ``sample`` (the sample k being served), ``accept_from_ns`` (commands
               stamped before this are ignored: the enable), ``applied_ns`` (stamp of
               the last command applied, -1 none), ``applying`` (true | false: the
               command of one of the last few samples was applied),
-              ``commands_applied``, ``epoch`` (counts the enables: a new epoch means the
+              ``commands_applied`` (before sample k's period began: two states give
+              the commands applied in the periods between them), ``epoch`` (counts the enables: a new epoch means the
               loop was opened and closed again)
 
 :func:`encode` and :func:`decode` are the one definition of that layout; ROS-free
