@@ -375,6 +375,12 @@ def scenario_loop(probe, dev):
         # ---- the DAQ back: enable resumes
         dev2 = device(GROUP_LOOP)
         out["restart_serving"] = dev2.wait_line("serving fivebar", 120)
+        # the bridge refuses an enable until its protection has checked a fresh sample of the
+        # new DAQ (a few ms after it serves): wait for its joint_states, as an operator would
+        t_serving = time.monotonic()
+        out["restart_feedback"] = probe.wait(lambda: sum(1 for s in probe.samples[-50:] if s[0] > t_serving) >= 20,
+                                             10)
+        out["restart_feedback_s"] = time.monotonic() - t_serving
         applied0 = int(probe.last_diag()[3]["commands_applied"])
         out["enable_3"] = probe.enable()
         time.sleep(2.0)
@@ -400,12 +406,16 @@ def main():
     setup_namespace()
     result = {}
     probe = Probe()
-    dev = device(GROUP_LOOP)          # it takes seconds to start: meanwhile the bridge alone
+    # the bridge alone first, the DAQ only after it: python-can's udp_multicast buses of one
+    # host share a port, and Linux hands a socket bound to it the datagrams of every group
+    # any socket joined (IP_MULTICAST_ALL), so a DAQ serving another group would answer it
+    dev = None
     try:
         result["alone"] = scenario_alone(probe)
+        dev = device(GROUP_LOOP)
         result["loop"] = scenario_loop(probe, dev)
     finally:
-        if dev.proc.poll() is None:
+        if dev is not None and dev.proc.poll() is None:
             dev.proc.kill()
         probe.close()
     print("RESULT " + json.dumps(result), flush=True)

@@ -162,10 +162,13 @@ def test_a_flood_of_100k_frames_from_another_process_stays_bounded(run):
 
 def test_the_daq_killed_faults_the_bridge_and_enable_resumes_after_a_restart(run):
     lp = run["loop"]
-    print(json.dumps({k: lp[k] for k in ("kill", "restart_serving", "enable_3", "after_restart")}, indent=1))
+    print(json.dumps({k: lp[k] for k in ("kill", "restart_serving", "restart_feedback", "restart_feedback_s",
+                                         "enable_3", "after_restart")}, indent=1))
     k = lp["kill"]
     assert k["faulted"] and k["reason"] == "no feedback from the DAQ for 10 samples", k
     assert lp["restart_serving"]
+    # the faulted bridge keeps sampling: the new DAQ's feedback reaches joint_states
+    assert lp["restart_feedback"], lp["restart_feedback_s"]
     assert lp["enable_3"][0], lp["enable_3"]
     r = lp["after_restart"]
     assert r["state"] == "enabled" and r["applied"] > 100, r

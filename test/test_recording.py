@@ -66,18 +66,34 @@ def stamp_of(msg):
     return int(msg.data[0]) * 1_000_000_000 + int(msg.data[1])
 
 
-def by_sample(entries, t0, n_samples, every=1):
+def payload(msg):
+    """What a message says apart from its stamp (to compare a re-published message)."""
+    if hasattr(msg, "header"):
+        return (list(msg.position), list(msg.velocity), list(msg.effort))
+    return list(msg.data)
+
+
+def by_sample(entries, t0, n_samples, every=1, dt_ns=1_000_000):
     """{k: message} of samples 0..n-1 after checking the stamps: every ``every``-th sample
-    present, strictly increasing in the file. The bridge re-publishes sample 0 until the
-    first command arrives (INTERFACES.md, lockstep), so the first stamp may repeat."""
+    present, strictly increasing in the file.  The bridge re-publishes sample 0 until the
+    first command arrives (INTERFACES.md, lockstep), and the trajectory answers each with
+    the references of that sample and the next, so the stamps may begin with repeats of
+    the first two, which must repeat the same message."""
     stamps = [stamp_of(m) for _, _, m in entries]
     assert [p for _, p, _ in entries] == stamps                  # publish_time = the sample stamp
+    head = {stamps[0], stamps[0] + dt_ns * every}
     first = 0
-    while first + 1 < len(stamps) and stamps[first + 1] == stamps[0]:
+    seen = {}
+    while first < len(stamps) and stamps[first] in head:
+        msg = entries[first][2]
+        if stamps[first] in seen:
+            assert payload(seen[stamps[first]]) == payload(msg), f"sample {stamps[first]} re-published changed"
+        seen[stamps[first]] = msg
         first += 1
-    rest = stamps[first:]
+    rest = sorted(seen) + stamps[first:]
     assert np.all(np.diff(rest) > 0), "stamps not strictly increasing"
     got = {(s - t0) // 1_000_000: m for s, (_, _, m) in zip(stamps[first:], entries[first:])}
+    got.update({(s - t0) // 1_000_000: m for s, m in seen.items()})
     wanted = set(range(0, n_samples, every))
     assert wanted <= set(got), f"missing samples {sorted(wanted - set(got))[:10]}"
     return got
@@ -306,7 +322,10 @@ def test_default_qos_subscriber_gets_joint_states_and_configuration_in_realtime(
                                stderr=subprocess.PIPE, text=True)
     try:
         j0 = cpu_jiffies()
-        doc = bringup(tmp_path / "rt", domain, "realtime", 3.0)
+        # about what a subscriber outside the stack receives, not about the stack's timing: it
+        # asks the bringup only for the share of samples it judges (test_stack.py does the same)
+        doc = bringup(tmp_path / "rt", domain, "realtime", 3.0,
+                      "--min-applied-percent", "50", "--max-missing-percent", "50")
         steal = steal_percent(j0, cpu_jiffies())
     finally:
         counter.send_signal(signal.SIGINT)             # it prints what it received and exits
