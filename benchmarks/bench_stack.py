@@ -26,9 +26,7 @@ import tempfile
 from stack_bringup.bringup import run_stack
 from ros_plumbing.rt import cpu_jiffies, steal_percent
 from robot_models.description import load_description
-from robot_models.reports import metrics
-from robot_models.simulate import build_run
-from robot_models.simulation import run_closed_loop
+from robot_models.simulate import simulate_one
 
 KEYS = ("loop_period_p50_us", "loop_period_p99_us", "loop_period_max_us", "tick_lateness_p50_us",
         "tick_lateness_p99_us", "tick_lateness_max_us", "command_age_p50_us", "command_age_p99_us",
@@ -85,6 +83,12 @@ def bare_loop(seconds: float, priority: int = 50) -> dict:
     return out
 
 
+def inprocess_reference(desc, controller: str, duration: float) -> dict:
+    """The in-process figures a realtime run is compared with: hardware effects and one
+    sample of delay (what the stack's sensor -> command path costs at best)."""
+    return simulate_one(desc, controller, duration, True, 1)[1]
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--robot", default="fivebar")
@@ -116,8 +120,7 @@ def main(argv=None) -> int:
             rt = {k: _num(bridge.get(k)) for k in KEYS}
             if isinstance(rt.get("missed_deadlines"), float) and rt.get("samples"):
                 rt["missed_deadlines_percent"] = round(100.0 * rt["missed_deadlines"] / rt["samples"], 3)
-            ctrl, traj, kw = build_run(desc, args.controller, args.realtime, True, 1)
-            ref = metrics(run_closed_loop(desc.model, ctrl, traj, **kw))
+            ref = inprocess_reference(desc, args.controller, args.realtime)
             rt.update({"cpu_percent": doc["ros"]["cpu_percent"], "recorded_to_mcap": not args.no_record,
                        "cpu_percent_running": doc["ros"].get("cpu_percent_running"), "rms_error_mm": m["rms_error_mm"],
                        "rms_error_mm_inprocess_delay1": ref["rms_error_mm"],

@@ -69,3 +69,27 @@ def test_bench_startup_runs_and_prints_json(colcon_install, tmp_path):
     node = doc["nodes"]["trajectory"]
     assert doc["robot"] == "fivebar" and node["cold_s"] > 0 and node["warm_s"] > 0, doc
     assert doc["numba_cache_files_after_build"] > 0
+
+
+def test_bench_stack_reference_is_the_simulate_cli_figure_for_the_hexapod(tmp_path):
+    """bench_stack compares a realtime run with the in-process simulation (hardware effects,
+    one sample of delay): for the Hexapod that figure must treat its angles as angles, as
+    ``python -m robot_models.simulate`` does (it once used no angular indices)."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    try:
+        from bench_stack import inprocess_reference
+    finally:
+        sys.path.pop(0)
+    from robot_models.description import load_description
+
+    duration = 0.3
+    ref = inprocess_reference(load_description("hexapod"), "computed_torque", duration)
+    out = tmp_path / "sim"
+    proc = subprocess.run([sys.executable, "-m", "robot_models.simulate", "--robot", "hexapod", "--controller",
+                           "computed_torque", "--duration", str(duration), "--hardware-effects", "--delay", "1",
+                           "--out", str(out), "--no-plots"], capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    cli = json.loads((out / "metrics.json").read_text())["controllers"]["computed_torque"]
+    for key in ("rms_error_mm", "max_error_mm", "rms_orientation_error_mrad", "max_orientation_error_mrad"):
+        assert ref[key] == cli[key], key
+    assert ref["rms_orientation_error_mrad"] > 0

@@ -14,8 +14,7 @@ import numpy as np
 import pytest
 
 from robot_models.description import load_description
-from robot_models.reports import metrics
-from robot_models.simulate import build_run
+from robot_models.simulate import build_run, simulate_one
 from robot_models.simulation import run_closed_loop
 
 pytestmark = pytest.mark.slow
@@ -60,9 +59,7 @@ def test_a_run_where_the_bridge_took_the_robot_from_the_controller_is_no_ok_run(
 
 
 def inprocess(robot, controller, duration, delay):
-    desc = load_description(robot)
-    ctrl, traj, kw = build_run(desc, controller, duration, True, delay)
-    return metrics(run_closed_loop(desc.model, ctrl, traj, **kw), desc.model.angular_pose_indices)
+    return simulate_one(load_description(robot), controller, duration, True, delay)[1]
 
 
 @pytest.mark.parametrize("controller", CONTROLLERS)

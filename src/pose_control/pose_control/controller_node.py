@@ -53,7 +53,7 @@ class ControllerNode(Node):
         self.desc = params.declare_robot(self, default_robot)
         self.model = m = self.desc.model
         self.mode, reliable = params.declare_mode(self)
-        self.realtime_priority = params.declare_realtime_priority(self)
+        self.realtime_priority = params.declare_realtime_priority(self, self.mode)
         self.scheduling = "normal"
         name = params.declare(self, "controller", "computed_torque", "Pose-space control law.",
                               choices=CONTROLLER_ORDER)

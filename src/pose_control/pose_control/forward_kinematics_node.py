@@ -40,7 +40,7 @@ class ForwardKinematicsNode(Node):
         self.desc = params.declare_robot(self, default_robot)
         self.model = m = self.desc.model
         self.mode, reliable = params.declare_mode(self)
-        self.realtime_priority = params.declare_realtime_priority(self)
+        self.realtime_priority = params.declare_realtime_priority(self, self.mode)
         self.scheduling = "normal"
         self.config_divider = params.declare(
             self, "configuration_divider", 10, "Publish `configuration` (for visualisation) every this many "

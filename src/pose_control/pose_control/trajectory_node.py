@@ -75,7 +75,7 @@ class TrajectoryNode(Node):
         self.desc = params.declare_robot(self, default_robot)
         self.model = m = self.desc.model
         self.mode, reliable = params.declare_mode(self)
-        self.realtime_priority = params.declare_realtime_priority(self)
+        self.realtime_priority = params.declare_realtime_priority(self, self.mode)
         self.scheduling = "normal"
         spec = dict(self.desc.trajectory)
         kind = params.declare(self, "trajectory.kind", spec.get("kind", "circle"),

@@ -146,3 +146,20 @@ def test_bad_parameters_name_the_parameter(ros):
     with pytest.raises(NodeConfigError, match="trajectory: .*(unreachable|singularity|limits)"):
         _with_overrides(TrajectoryNode, [Parameter("trajectory.radius", value=0.12),
                                          Parameter("trajectory.center", value=[0.12, 0.127])])
+
+
+@pytest.mark.parametrize("mode, given, expected", [("realtime", None, 40), ("lockstep", None, 0),
+                                                   ("realtime", 0, 0), ("lockstep", 30, 30)])
+def test_realtime_priority_defaults_to_fifo_40_in_realtime_only(ros, mode, given, expected):
+    """The sensor -> command path runs at SCHED_FIFO 40 in realtime unless told otherwise;
+    lockstep has no deadlines and keeps normal scheduling (node_main.run applies it)."""
+    from ros_plumbing.parameters import PIPELINE_PRIORITY
+
+    assert PIPELINE_PRIORITY == 40
+    for cls in (TrajectoryNode, ForwardKinematicsNode, ControllerNode):
+        ov = [Parameter("mode", value=mode)] + ([] if given is None else [Parameter("realtime_priority", value=given)])
+        node = _with_overrides(cls, ov)
+        try:
+            assert node.realtime_priority == expected, cls.__name__
+        finally:
+            node.destroy_node()

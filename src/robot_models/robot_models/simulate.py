@@ -48,6 +48,16 @@ def build_run(desc, controller_name: str, duration: float | None, hardware_effec
     return ctrl, traj, kwargs
 
 
+def simulate_one(desc, controller_name: str, duration: float | None, hardware_effects: bool,
+                 delay_samples: int | None):
+    """One in-process run and its figures: (RunRecord, metrics). The one place that pairs a
+    run with the robot's angular pose coordinates and effort units (the CLI, the stack's
+    benchmark and tests compare against it)."""
+    ctrl, traj, kw = build_run(desc, controller_name, duration, hardware_effects, delay_samples)
+    rec = run_closed_loop(desc.model, ctrl, traj, **kw)
+    return rec, metrics(rec, desc.model.angular_pose_indices, desc.model.effort_units)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m robot_models.simulate", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -68,12 +78,10 @@ def main(argv=None) -> int:
         names = [c for c in names if args.controller != "all" or c in desc.gains]
         records, per = {}, {}
         for name in names:
-            ctrl, traj, kw = build_run(desc, name, args.duration, args.hardware_effects, args.delay)
-            rec = run_closed_loop(desc.model, ctrl, traj, **kw)
-            records[name] = rec
-            per[name] = metrics(rec, desc.model.angular_pose_indices, desc.model.effort_units)
+            records[name], per[name] = simulate_one(desc, name, args.duration, args.hardware_effects, args.delay)
             print(f"{name:20s} RMS {per[name]['rms_error_mm']:.4f} mm  max {per[name]['max_error_mm']:.4f} mm"
                   f"  real-time x{per[name].get('real_time_factor', 0):.0f}", file=sys.stderr)
+        kw = build_run(desc, names[-1], args.duration, args.hardware_effects, args.delay)[2]   # for the notes
     except (ConfigError, TrajectoryError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -77,14 +77,26 @@ def declare_robot(node: Node, default_robot: str) -> RobotDescription:
     return desc
 
 
-def declare_realtime_priority(node: Node) -> int:
-    """The ``realtime_priority`` parameter of a pose_control node (node_main.run applies it)."""
-    return declare(node, "realtime_priority", 0, "SCHED_FIFO priority of every thread of this node's process "
-                   "(executor and DDS threads), applied once the node is built; below the bridge's "
-                   "executor_priority (45) so that the bridge preempts it. Needs CAP_SYS_NICE or an rtprio "
-                   "limit, else a warning and normal scheduling. 0: normal scheduling. For the nodes on the "
-                   "sensor -> command path (forward_kinematics, controller) in realtime runs on a small PC: "
-                   "docs/PERFORMANCE.md.", lo=0, hi=99)
+#: SCHED_FIFO priority of the pose_control nodes in realtime runs: below the bridge's loop
+#: (50) and its executor (45), above every normal process (docs/PERFORMANCE.md, "The
+#: pipeline nodes at FIFO 40")
+PIPELINE_PRIORITY = 40
+
+
+def declare_realtime_priority(node: Node, mode: str) -> int:
+    """The ``realtime_priority`` parameter of a pose_control node (node_main.run applies
+    it): unset, :data:`PIPELINE_PRIORITY` in realtime and 0 (normal) in lockstep."""
+    value = declare(node, "realtime_priority", Parameter.Type.INTEGER,
+                    "SCHED_FIFO priority of every thread of this node's process (executor and DDS "
+                    "threads), applied once the node is built; below the bridge's executor_priority (45) "
+                    "so that the bridge preempts it. Needs CAP_SYS_NICE or an rtprio limit, else a "
+                    f"warning and normal scheduling. 0: normal scheduling. Default: {PIPELINE_PRIORITY} in "
+                    "realtime (without it, on a 2-core PC, the sensor -> command path lost 10-15 % of "
+                    "the samples to the other processes: docs/PERFORMANCE.md), 0 in lockstep (no "
+                    "deadlines).", lo=0, hi=99)
+    if value is None:
+        value = PIPELINE_PRIORITY if mode == "realtime" else 0
+    return int(value)
 
 
 def declare_mode(node: Node) -> tuple[str, bool]:
