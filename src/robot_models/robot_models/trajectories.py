@@ -14,6 +14,7 @@ raises :class:`TrajectoryError` naming the time, the pose and the reason.
 """
 from __future__ import annotations
 
+import inspect
 import math
 
 import numpy as np
@@ -217,6 +218,21 @@ def with_duration(traj: Trajectory, duration: float) -> Trajectory:
     raise ConfigError(f"trajectory: cannot change the duration of {type(traj).__name__}")
 
 
+def _check_fields(kind: str, builder, spec: dict) -> None:
+    """The fields of ``spec`` against what ``builder`` takes: a missing or an unknown one
+    is a ConfigError naming it (``trajectory.<field>``) and the fields of the kind."""
+    sig = inspect.signature(builder).parameters.values()
+    required = [p.name for p in sig if p.default is inspect.Parameter.empty]
+    optional = [p.name for p in sig if p.default is not inspect.Parameter.empty]
+    fields = f"{kind} takes {', '.join(required)}" + (f" (optional: {', '.join(optional)})" if optional else "")
+    missing = [f"trajectory.{k}" for k in required if k not in spec]
+    unknown = [f"trajectory.{k}" for k in spec if k not in required + optional]
+    if missing:
+        raise ConfigError(f"trajectory ({kind}): missing {', '.join(missing)}; {fields}")
+    if unknown:
+        raise ConfigError(f"trajectory ({kind}): {', '.join(unknown)} not a field of this kind; {fields}")
+
+
 def make_trajectory(spec: dict, n: int) -> Trajectory:
     """Trajectory from a description mapping; ``kind`` selects the class.
 
@@ -229,10 +245,8 @@ def make_trajectory(spec: dict, n: int) -> Trajectory:
     builders = {"circle": circle, "ramped_harmonic": RampedHarmonic, "point_to_point": PointToPoint}
     if kind not in builders:
         raise ConfigError(f"trajectory.kind: unknown kind {kind!r}; choose one of {sorted(builders)}")
-    try:
-        traj = builders[kind](**spec)
-    except TypeError as exc:
-        raise ConfigError(f"trajectory ({kind}): {exc}") from None
+    _check_fields(kind, builders[kind], spec)
+    traj = builders[kind](**spec)
     if traj.n != n:
         raise ConfigError(f"trajectory: {traj.n} coordinates, the robot has {n}")
     return traj

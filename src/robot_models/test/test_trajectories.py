@@ -84,8 +84,19 @@ def test_bad_trajectory_specs():
                          "duration": 1}, 2)
     with pytest.raises(ConfigError, match="2 coordinates"):
         make_trajectory({"kind": "point_to_point", "start": [0, 0.1], "goal": [0, 0.12], "move_time": 2}, 6)
-    with pytest.raises(ConfigError, match="unexpected keyword"):
-        make_trajectory({"kind": "circle", "radius": 1, "foo": 2}, 2)
+    with pytest.raises(ConfigError, match=r"trajectory\.foo not a field of this kind; circle takes start, "):
+        make_trajectory({"kind": "circle", "start": [0, 0.1], "center": [0, 0.12], "radius": 0.02, "omega": 1,
+                         "kappa": 10, "duration": 1, "foo": 2}, 2)
+
+
+def test_missing_fields_are_a_configuration_error_naming_them():
+    # a kind chosen without its fields: named, with what the kind takes (not Python's TypeError)
+    with pytest.raises(ConfigError) as err:
+        make_trajectory({"kind": "point_to_point", "goal": [0.0, 0.12]}, 2)
+    assert str(err.value) == ("trajectory (point_to_point): missing trajectory.start, trajectory.move_time; "
+                              "point_to_point takes start, goal, move_time (optional: duration)")
+    with pytest.raises(ConfigError, match=r"missing trajectory\.chi0, trajectory\.A, "):
+        make_trajectory({"kind": "ramped_harmonic", "omega": 1.0}, 2)
 
 
 def test_after_the_end_the_last_pose_holds_at_rest():
