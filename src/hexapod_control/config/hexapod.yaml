@@ -9,7 +9,9 @@
 
 /hexapod/controller:
   ros__parameters:
-    controller: computed_torque # pd pid pd_precompensation pd_plus pd_compensation computed_torque adaptive
+    # no 'controller' here: a node-specific entry would win over the launch argument
+    # controller:=... (written for /**); the launch argument's default, computed_torque,
+    # and the node's own default decide
     apply_effort_limit: true
 
 /hexapod/trajectory:
