@@ -146,3 +146,8 @@ def test_bad_parameters_name_the_parameter(ros):
     with pytest.raises(NodeConfigError, match="trajectory: .*(unreachable|singularity|limits)"):
         _with_overrides(TrajectoryNode, [Parameter("trajectory.radius", value=0.12),
                                          Parameter("trajectory.center", value=[0.12, 0.127])])
+    # a kind without its fields: named, not Python's "__init__() missing 2 required positional arguments"
+    with pytest.raises(NodeConfigError, match=r"^trajectory: trajectory \(point_to_point\): missing trajectory\.start, "
+                       r"trajectory\.move_time; point_to_point takes start, goal, move_time \(optional: duration\)$"):
+        _with_overrides(TrajectoryNode, [Parameter("trajectory.kind", value="point_to_point"),
+                                         Parameter("trajectory.goal", value=[0.0, 0.15])])
