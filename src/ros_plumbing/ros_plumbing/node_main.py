@@ -137,6 +137,32 @@ def process_stats(name: str, start_up_s: float | None) -> str:
     return PROCESS_STATS + json.dumps(doc)
 
 
+def node_being_built(exc: BaseException):
+    """The rclpy node whose constructor raised ``exc`` (the innermost ``self`` of its
+    traceback that is a Node), or None when it failed before ``Node.__init__`` ran."""
+    from rclpy.node import Node
+    found = None
+    tb = exc.__traceback__
+    while tb is not None:
+        candidate = tb.tb_frame.f_locals.get("self")
+        if isinstance(candidate, Node) and getattr(candidate, "handle", None) is not None:
+            found = candidate
+        tb = tb.tb_next
+    return found
+
+
+def _node_name(node, node_factory) -> str:
+    """What a node's messages are prefixed with: its fully qualified name once it has one,
+    else the factory's name (a class), never a lambda's ``<lambda>``."""
+    if node is not None:
+        try:
+            return node.get_fully_qualified_name()
+        except Exception:  # noqa: BLE001 - a destroyed handle: fall back to the factory's name
+            pass
+    name = getattr(node_factory, "__name__", "")
+    return name if name and not name.startswith("<") else "node"
+
+
 def run(node_factory, args=None) -> int:
     """Build, spin and cleanly stop one node; returns the process exit code.
 
@@ -161,6 +187,7 @@ def run(node_factory, args=None) -> int:
     executor = None
     exit_code = 0
     start_up_s = None
+    name = _node_name(None, node_factory)
     try:
         node = node_factory()
         _apply_realtime_priority(node)
@@ -175,12 +202,15 @@ def run(node_factory, args=None) -> int:
         while not stop.done():
             executor.spin_until_future_complete(stop, timeout_sec=0.1)
     except NodeConfigError as exc:
-        print(f"[{getattr(node_factory, '__name__', 'node')}] configuration error: {exc}", file=sys.stderr)
+        partial = node_being_built(exc) if node is None else node
+        name = _node_name(partial, node_factory)
+        print(f"[{name}] configuration error: {exc}", file=sys.stderr)
         exit_code = 2
+        if partial is not None and node is None:
+            partial.destroy_node()
     except ExternalShutdownException:
         pass
     finally:
-        name = "node"
         try:
             if node is not None:
                 name = node.get_name()
