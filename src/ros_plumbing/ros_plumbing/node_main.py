@@ -2,7 +2,8 @@
 
 ``run(node_class, args)`` is the body of each node's ``main()``: it initialises rclpy,
 builds the node inside ``try`` (a configuration error ends the process with exit
-code 2 and a message naming the parameter), spins it with the EventsExecutor (the only
+code 2 and a message naming the parameter), refuses from then on every parameter change the node does not apply live
+(``parameters.refuse_live_changes``), spins it with the EventsExecutor (the only
 executor that closes a 4-hop loop inside 1 ms here: docs/PERFORMANCE.md, "Executors") or a SingleThreadedExecutor where rclpy lacks
 it, and turns SIGINT/SIGTERM into a clean stop (``stop_signals``): the node's
 ``on_shutdown()`` runs (the bridge sends zero output there), the node is destroyed,
@@ -190,6 +191,8 @@ def run(node_factory, args=None) -> int:
     name = _node_name(None, node_factory)
     try:
         node = node_factory()
+        from .parameters import refuse_live_changes     # parameters imports this module
+        refuse_live_changes(node, getattr(node, "LIVE_PARAMETERS", ()))
         _apply_realtime_priority(node)
         executor = make_executor()       # its threads inherit the scheduling of this one
         executor.add_node(node)

@@ -4,12 +4,19 @@
 read-only flag, and returns its validated value; every error is a
 :class:`~ros_plumbing.node_main.NodeConfigError` that names the parameter, so a bad
 value stops the node at start-up with exit code 2 (node_main.run).
+
+Every parameter of the stack's nodes is read at start-up only: :func:`refuse_live_changes`
+(installed by node_main.run once the node is built) answers every later change, e.g.
+``ros2 param set``, unsuccessful with :func:`start_up_only_reason`, so that no change
+"succeeds" without effect.  The parameters a node names in its ``LIVE_PARAMETERS``
+(none yet) stay settable.  Those that can never change in a running node (robot, mode,
+QoS, scheduling; every bridge parameter) are also declared read-only.
 """
 from __future__ import annotations
 
 import math
 
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
@@ -65,9 +72,9 @@ def declare_array(node: Node, name: str, description: str, default=None) -> list
 
 def declare_robot(node: Node, default_robot: str) -> RobotDescription:
     """The ``robot`` and ``robot_description`` parameters, loaded and validated."""
-    name = declare(node, "robot", default_robot, "Robot name (robot_models/robots/<name>.yaml).")
+    name = declare(node, "robot", default_robot, "Robot name (robot_models/robots/<name>.yaml).", read_only=True)
     path = declare(node, "robot_description", "", "Path of a robot description YAML that replaces the "
-                   "built-in one (same schema). Empty: use the built-in description of 'robot'.")
+                   "built-in one (same schema). Empty: use the built-in description of 'robot'.", read_only=True)
     try:
         desc = load_description(path or name)
     except ConfigError as exc:
@@ -84,14 +91,15 @@ def declare_realtime_priority(node: Node) -> int:
                    "executor_priority (45) so that the bridge preempts it. Needs CAP_SYS_NICE or an rtprio "
                    "limit, else a warning and normal scheduling. 0: normal scheduling. For the nodes on the "
                    "sensor -> command path (forward_kinematics, controller) in realtime runs on a small PC: "
-                   "docs/PERFORMANCE.md.", lo=0, hi=99)
+                   "docs/PERFORMANCE.md.", lo=0, hi=99, read_only=True)
 
 
 def declare_mode(node: Node) -> tuple[str, bool]:
     """``mode`` and ``qos_reliable`` (default: reliable in lockstep, best effort in realtime)."""
-    mode = declare(node, "mode", "realtime", "Timing mode of the stack (docs/INTERFACES.md).", choices=MODES)
+    mode = declare(node, "mode", "realtime", "Timing mode of the stack (docs/INTERFACES.md).", choices=MODES,
+                   read_only=True)
     desc = ParameterDescriptor(description="Reliable QoS for the 1 kHz streams (unset: reliable in lockstep, "
-                               "best effort in realtime). Every node of the stack must agree.")
+                               "best effort in realtime). Every node of the stack must agree.", read_only=True)
     try:
         rel = node.declare_parameter("qos_reliable", Parameter.Type.BOOL, desc).value
     except Exception as exc:
@@ -105,3 +113,24 @@ def declare_input_timeout(node: Node) -> float:
                    "reported as ERROR in /diagnostics with its age and once in the log; a stale "
                    "bridge_state opens the loop for the trajectory (pause) and the controller (freeze). "
                    "The bridge publishes bridge_state at 10 Hz.", lo=0.05, hi=60.0)
+
+
+def start_up_only_reason(name: str) -> str:
+    """The reason a running node gives for refusing a change of parameter ``name``."""
+    return f"parameter {name} is read at start-up only: restart the node to change it"
+
+
+def refuse_live_changes(node: Node, live=()) -> None:
+    """From now on, refuse every change of a parameter of ``node`` not in ``live``
+    (``ros2 param set`` answers "Setting parameter failed: <reason>"), with
+    :func:`start_up_only_reason`.  Install it after the node declared its parameters:
+    rclpy runs the callback on declarations too."""
+    live = frozenset(live)
+
+    def check(changes) -> SetParametersResult:
+        for p in changes:
+            if p.name not in live:
+                return SetParametersResult(successful=False, reason=start_up_only_reason(p.name))
+        return SetParametersResult(successful=True)
+
+    node.add_on_set_parameters_callback(check)

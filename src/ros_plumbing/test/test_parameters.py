@@ -1,0 +1,71 @@
+"""ros_plumbing.parameters and node_main in one process: a running node refuses every
+parameter change it would not apply, with the reason; the start-up-only parameters are
+read-only; a configuration error is attributed to the node that raised it."""
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+from rclpy.node import Node  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+
+from ros_plumbing import parameters as params  # noqa: E402
+from ros_plumbing.node_main import NodeConfigError, _node_name, node_being_built  # noqa: E402
+
+
+@pytest.fixture
+def node():
+    rclpy.init()
+    n = Node("params_test", namespace="/fivebar")
+    yield n
+    n.destroy_node()
+    rclpy.try_shutdown()
+
+
+def test_a_running_node_refuses_a_change_it_would_not_apply(node):
+    params.declare_mode(node)
+    params.declare_array(node, "gains.kp", "Gain kp.")
+    params.declare(node, "live_one", 1.0, "A parameter the node applies live.")
+    params.refuse_live_changes(node, live=("live_one",))
+    res = node.set_parameters([Parameter("gains.kp", value=[1000.0, 1000.0])])[0]
+    assert not res.successful
+    assert res.reason == "parameter gains.kp is read at start-up only: restart the node to change it"
+    assert node.get_parameter_or("gains.kp").value is None          # still unset
+    # read-only (the timing mode can never change in a running node): rclpy's own refusal
+    res = node.set_parameters([Parameter("mode", value="lockstep")])[0]
+    assert not res.successful and "read-only" in res.reason
+    assert node.get_parameter("mode").value == "realtime"
+    # an atomic change that includes a start-up-only parameter is refused as a whole
+    res = node.set_parameters_atomically([Parameter("live_one", value=2.0), Parameter("gains.kp", value=[1.0])])
+    assert not res.successful and "gains.kp" in res.reason
+    assert node.get_parameter("live_one").value == 1.0
+    assert node.set_parameters([Parameter("live_one", value=3.0)])[0].successful
+    assert node.get_parameter("live_one").value == 3.0
+
+
+def test_start_up_parameters_are_declared_read_only(node):
+    params.declare_robot(node, "fivebar")
+    params.declare_mode(node)
+    params.declare_realtime_priority(node)
+    for name in ("robot", "robot_description", "mode", "qos_reliable", "realtime_priority"):
+        assert node.describe_parameter(name).read_only, name
+
+
+class _Failing(Node):
+    def __init__(self):
+        super().__init__("trajectory", namespace="/fivebar")
+        self._build()
+
+    def _build(self):
+        params.declare(self, "kind", "x", "A kind.", choices=("circle",))
+
+
+def test_a_configuration_error_is_attributed_to_its_node(node):
+    with pytest.raises(NodeConfigError) as err:
+        _Failing()
+    built = node_being_built(err.value)
+    assert isinstance(built, _Failing)
+    assert _node_name(built, lambda: _Failing()) == "/fivebar/trajectory"
+    built.destroy_node()
+    # before Node.__init__ ran: the factory's name, never "<lambda>"
+    assert node_being_built(NodeConfigError("early")) is None
+    assert _node_name(None, lambda: _Failing()) == "node"
+    assert _node_name(None, _Failing) == "_Failing"
