@@ -17,7 +17,8 @@ nothing up.  Each change is logged once; /diagnostics names it, and the age of e
 input (pose, desired, bridge_state), ERROR for an input that stopped.
 
 Parameters: ``controller`` (the law), ``gains.*`` overriding the robot description's
-gains (empty = the description's), ``apply_effort_limit`` (saturate to the actuators'
+gains (empty = the description's; the node then sets it to the value the law uses, so
+that ``ros2 param get`` shows it), ``apply_effort_limit`` (saturate to the actuators'
 limits, flagged in controller_state and counted).  Service ``reset`` (std_srvs/Trigger)
 clears the integral / adaptive estimate.
 """
@@ -31,6 +32,7 @@ import time
 
 import numpy as np
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
@@ -58,10 +60,13 @@ class ControllerNode(Node):
         name = params.declare(self, "controller", "computed_torque", "Pose-space control law.",
                               choices=CONTROLLER_ORDER)
         gains = self.desc.gains_for(name) if name in self.desc.gains else {}
+        unset = []
         for key in GAIN_KEYS:
             v = params.declare_array(self, f"gains.{key}", f"Gain {key} of the law (diagonal or scalar).")
             if v:
                 gains[key] = v[0] if len(v) == 1 else v
+            else:
+                unset.append(key)
         limit = params.declare(self, "apply_effort_limit", True, "Saturate the effort to the actuators' "
                                "effort_limit (flagged and counted); the bridge limits it again.")
         self.dt_nominal = params.declare(self, "dt", 0.001, "Nominal sample period (s), used when two "
@@ -72,6 +77,9 @@ class ControllerNode(Node):
                                         if (limit and self.desc.chain is not None) else None)
         except ConfigError as exc:
             raise NodeConfigError(f"gains of {name}: {exc}") from None
+        # an empty gains.* shows the value the law uses (ros2 param get), where the law has that gain
+        self.set_parameters([Parameter(f"gains.{k}", value=[float(x) for x in np.atleast_1d(self.ctrl.gains[k])])
+                             for k in unset if k in self.ctrl.gains])
         internal = self.ctrl.internal_state()
         self.internal_names = [f"{k}[{i}]" for k, v in internal.items() for i in range(len(v))]
         if name == "adaptive":
