@@ -4,6 +4,11 @@ Only imported by ``ros2 launch`` (launch / launch_ros come with a full ROS 2 ins
 they are not on PyPI).  Arguments: ``controller``, ``mode``
 (realtime | lockstep), ``backend`` (sim | hardware), ``can_interface``,
 ``can_channel``, ``params_file`` (a ros__parameters YAML for all nodes).
+
+launch_ros writes the arguments' values under ``/**``, after ``params_file``: an entry of
+``params_file`` that names a node (``/fivebar/controller:``) wins over them for the keys
+it sets, so the robots' YAML sets none of them (no ``controller`` there: the argument,
+default computed_torque, decides; test/test_parameters_process.py).
 """
 from __future__ import annotations
 
