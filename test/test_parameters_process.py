@@ -121,27 +121,25 @@ def test_the_launch_argument_chooses_the_controller(tmp_path, robot):
 
 
 # ------------------------------------------------------------------- node processes
-_STARTED: list[subprocess.Popen] = []
+@pytest.fixture
+def start():
+    """start(module, *ros_args): the node as a process, its output in a file; whatever is
+    still running at the end of the test is killed (nothing publishes into the next one)."""
+    procs = []
 
+    def _start(module, *ros_args):
+        log = tempfile.TemporaryFile()
+        proc = subprocess.Popen([sys.executable, "-m", module, "--ros-args", *ros_args],
+                                env=dict(os.environ, PYTHONUNBUFFERED="1"), stdout=log, stderr=subprocess.STDOUT)
+        proc.log = log
+        procs.append(proc)
+        return proc
 
-@pytest.fixture(autouse=True)
-def _no_process_outlives_its_test():
-    yield
-    while _STARTED:
-        p = _STARTED.pop()
+    yield _start
+    for p in procs:
         if p.poll() is None:
             p.kill()
-            p.wait()
-
-
-def start(module, *ros_args):
-    env = dict(os.environ, PYTHONUNBUFFERED="1")
-    log = tempfile.TemporaryFile()
-    proc = subprocess.Popen([sys.executable, "-m", module, "--ros-args", *ros_args], env=env, stdout=log,
-                            stderr=subprocess.STDOUT)
-    proc.log = log
-    _STARTED.append(proc)
-    return proc
+        p.wait()
 
 
 def output(proc) -> str:
@@ -210,7 +208,7 @@ def wait_for_line(proc, text, timeout=180.0) -> str:
 
 
 @pytest.mark.slow
-def test_the_launched_controller_runs_the_law_of_the_launch_argument(tmp_path, client):
+def test_the_launched_controller_runs_the_law_of_the_launch_argument(tmp_path, client, start):
     nodes = evaluate_launch("fivebar", {"controller": "adaptive", "mode": "lockstep"}, tmp_path)
     ctrl = start("pose_control.controller_node", *nodes["controller"])
     wait_for_line(ctrl, "adaptive controller for fivebar")
@@ -219,7 +217,7 @@ def test_the_launched_controller_runs_the_law_of_the_launch_argument(tmp_path, c
 
 
 @pytest.mark.slow
-def test_a_trajectory_kind_without_its_fields_is_a_configuration_error():
+def test_a_trajectory_kind_without_its_fields_is_a_configuration_error(start):
     traj = start("pose_control.trajectory_node", "-r", "__ns:=/fivebar", "-p", "trajectory.kind:=point_to_point",
                  "-p", "trajectory.goal:=[0.0, 0.15]")
     assert traj.wait(120) == 2
@@ -231,7 +229,7 @@ def test_a_trajectory_kind_without_its_fields_is_a_configuration_error():
 
 
 @pytest.mark.slow
-def test_a_running_node_refuses_every_parameter_change_with_the_reason(client):
+def test_a_running_node_refuses_every_parameter_change_with_the_reason(client, start):
     ctrl = start("pose_control.controller_node", "-r", "__ns:=/fivebar", "-p", "mode:=lockstep")
     fk = start("pose_control.forward_kinematics_node", "-r", "__ns:=/fivebar", "-p", "mode:=lockstep")
     wait_for_line(ctrl, "computed_torque controller for fivebar")

@@ -1,5 +1,4 @@
 """Input freshness, the bridge's state as the nodes read it, the trajectory_state layout."""
-import pytest
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 
 from ros_plumbing import diagnostics as diag
@@ -70,17 +69,6 @@ def test_summary_names_every_input_that_is_not_fresh_with_its_age():
     assert with_inputs(diag.OK, "ok", [a])[:2] == (diag.OK, "ok")
     assert with_inputs(diag.WARN, "frozen", [a, b])[:2] == (diag.ERROR, "desired: stale, last received "
                                                                        "700 ms ago; frozen")
-
-
-@pytest.fixture
-def node():
-    import rclpy
-    from rclpy.node import Node
-    rclpy.init()
-    n = Node("inputs_test", namespace="/fivebar")
-    yield n
-    n.destroy_node()
-    rclpy.try_shutdown()
 
 
 def test_the_bridge_applies_a_sample_only_when_enabled_for_it_and_fresh(node):

@@ -11,15 +11,6 @@ from ros_plumbing import parameters as params  # noqa: E402
 from ros_plumbing.node_main import NodeConfigError, _node_name, node_being_built  # noqa: E402
 
 
-@pytest.fixture
-def node():
-    rclpy.init()
-    n = Node("params_test", namespace="/fivebar")
-    yield n
-    n.destroy_node()
-    rclpy.try_shutdown()
-
-
 def test_a_running_node_refuses_a_change_it_would_not_apply(node):
     params.declare_mode(node)
     params.declare_array(node, "gains.kp", "Gain kp.")
