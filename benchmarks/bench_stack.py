@@ -125,6 +125,9 @@ def main(argv=None) -> int:
                        "cpu_percent_running": doc["ros"].get("cpu_percent_running"), "rms_error_mm": m["rms_error_mm"],
                        "rms_error_mm_inprocess_delay1": ref["rms_error_mm"],
                        "missing_samples": m["missing_samples"], "vm_steal_percent": vm_steal,
+                       "applied_percent": doc["control"].get("applied_percent"),
+                       "missing_percent": doc["control"].get("missing_percent"), "ok": doc.get("ok"),
+                       "load_average": os.getloadavg()[0],
                        "executor_scheduling": bridge.get("executor_scheduling"),
                        "node_scheduling": {k: v.get("scheduling") for k, v in doc["ros"]["diagnostics"].items()
                                            if k != "hw_bridge"},

@@ -2,7 +2,8 @@
 
 ``run(node_class, args)`` is the body of each node's ``main()``: it initialises rclpy,
 builds the node inside ``try`` (a configuration error ends the process with exit
-code 2 and a message naming the parameter), spins it with the EventsExecutor (the only
+code 2 and a message naming the parameter), refuses from then on every parameter change the node does not apply live
+(``parameters.refuse_live_changes``), spins it with the EventsExecutor (the only
 executor that closes a 4-hop loop inside 1 ms here: docs/PERFORMANCE.md, "Executors") or a SingleThreadedExecutor where rclpy lacks
 it, and turns SIGINT/SIGTERM into a clean stop (``stop_signals``): the node's
 ``on_shutdown()`` runs (the bridge sends zero output there), the node is destroyed,
@@ -137,6 +138,32 @@ def process_stats(name: str, start_up_s: float | None) -> str:
     return PROCESS_STATS + json.dumps(doc)
 
 
+def node_being_built(exc: BaseException):
+    """The rclpy node whose constructor raised ``exc`` (the innermost ``self`` of its
+    traceback that is a Node), or None when it failed before ``Node.__init__`` ran."""
+    from rclpy.node import Node
+    found = None
+    tb = exc.__traceback__
+    while tb is not None:
+        candidate = tb.tb_frame.f_locals.get("self")
+        if isinstance(candidate, Node) and getattr(candidate, "handle", None) is not None:
+            found = candidate
+        tb = tb.tb_next
+    return found
+
+
+def _node_name(node, node_factory) -> str:
+    """What a node's messages are prefixed with: its fully qualified name once it has one,
+    else the factory's name (a class), never a lambda's ``<lambda>``."""
+    if node is not None:
+        try:
+            return node.get_fully_qualified_name()
+        except Exception:  # noqa: BLE001 - a destroyed handle: fall back to the factory's name
+            pass
+    name = getattr(node_factory, "__name__", "")
+    return name if name and not name.startswith("<") else "node"
+
+
 def run(node_factory, args=None) -> int:
     """Build, spin and cleanly stop one node; returns the process exit code.
 
@@ -161,8 +188,11 @@ def run(node_factory, args=None) -> int:
     executor = None
     exit_code = 0
     start_up_s = None
+    name = _node_name(None, node_factory)
     try:
         node = node_factory()
+        from .parameters import refuse_live_changes     # parameters imports this module
+        refuse_live_changes(node, getattr(node, "LIVE_PARAMETERS", ()))
         _apply_realtime_priority(node)
         executor = make_executor()       # its threads inherit the scheduling of this one
         executor.add_node(node)
@@ -175,12 +205,15 @@ def run(node_factory, args=None) -> int:
         while not stop.done():
             executor.spin_until_future_complete(stop, timeout_sec=0.1)
     except NodeConfigError as exc:
-        print(f"[{getattr(node_factory, '__name__', 'node')}] configuration error: {exc}", file=sys.stderr)
+        partial = node_being_built(exc) if node is None else node
+        name = _node_name(partial, node_factory)
+        print(f"[{name}] configuration error: {exc}", file=sys.stderr)
         exit_code = 2
+        if partial is not None and node is None:
+            partial.destroy_node()
     except ExternalShutdownException:
         pass
     finally:
-        name = "node"
         try:
             if node is not None:
                 name = node.get_name()
