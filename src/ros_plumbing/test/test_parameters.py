@@ -35,7 +35,7 @@ def test_a_running_node_refuses_a_change_it_would_not_apply(node):
 def test_start_up_parameters_are_declared_read_only(node):
     params.declare_robot(node, "fivebar")
     params.declare_mode(node)
-    params.declare_realtime_priority(node)
+    params.declare_realtime_priority(node, "realtime")
     for name in ("robot", "robot_description", "mode", "qos_reliable", "realtime_priority"):
         assert node.describe_parameter(name).read_only, name
 
