@@ -21,6 +21,8 @@ import numpy as np
 from robot_models.base import ConfigError
 from robot_models.description import load_description
 
+from ros_plumbing.rt import freeze_start_up_objects
+
 from .device import DEFAULT_PEAK_TIME, DEFAULT_WATCHDOG, device_from_description
 from .protocol import ProtocolError
 from .transport import TransportError, open_bus, parse_options
@@ -96,6 +98,10 @@ def main(argv=None, default_robot: str = "fivebar") -> int:
         timer = threading.Timer(args.duration, stop.set)
         timer.daemon = True
         timer.start()
+    # the objects of start-up out of the collector's reach: a full collection of them took
+    # tens of ms mid-run, long enough for the bridge to fault on lost feedback (as with the
+    # nodes: ros_plumbing.node_main)
+    freeze_start_up_objects(collect=True)
     log.info("serving %s (%d axes) on %s:%s, %s", desc.name, desc.model.n, args.interface, args.channel,
              "CAN FD" if args.fd else "classic CAN")
     try:

@@ -23,7 +23,6 @@ the longest; the bringup puts these lines in its report.
 """
 from __future__ import annotations
 
-import gc
 import json
 import os
 import signal
@@ -43,6 +42,7 @@ except ImportError:  # pragma: no cover
 
 
 from . import stalls, stop_signals
+from .rt import freeze_start_up_objects  # noqa: F401 - the nodes import it from here
 
 #: prefix of the one line each node process prints on stderr at exit (module docstring)
 PROCESS_STATS = "process-stats: "
@@ -93,6 +93,7 @@ def _apply_realtime_priority(node) -> None:
         return
     from .rt import raise_other_threads
     node.scheduling = raise_other_threads(prio)
+    node.raised_threads = node.scheduling.startswith("SCHED_FIFO")
     if not node.scheduling.startswith("SCHED_FIFO") or "failed" in node.scheduling:
         node.get_logger().warning(f"realtime_priority: {node.scheduling}; running with normal scheduling")
     else:
@@ -103,20 +104,6 @@ def make_executor():
     if EventsExecutor is not None:
         return EventsExecutor()
     return SingleThreadedExecutor()  # pragma: no cover
-
-
-def freeze_start_up_objects(collect: bool = False) -> bool:
-    """``gc.freeze()`` (after a ``gc.collect()`` with ``collect``, which only a process
-    whose loop does not run yet can afford): the objects that exist now are never
-    scanned again.  ``ROS_PLUMBING_GC_FREEZE=0`` in the environment leaves the collector
-    as Python has it (only to measure what the freeze buys: docs/PERFORMANCE.md).
-    Returns whether it froze."""
-    if os.environ.get("ROS_PLUMBING_GC_FREEZE", "1") == "0":
-        return False
-    if collect:
-        gc.collect()
-    gc.freeze()
-    return True
 
 
 def end_of_start_up(node=None) -> float:
@@ -217,6 +204,11 @@ def run(node_factory, args=None) -> int:
         try:
             if node is not None:
                 name = node.get_name()
+                if getattr(node, "raised_threads", False):
+                    # the stop at normal scheduling: two nodes at FIFO 40 did not end within
+                    # 20 s of SIGINT (2 of ~60 runs); none did at normal scheduling
+                    from .rt import lower_all_threads
+                    lower_all_threads()
                 try:
                     if executor is not None:
                         executor.shutdown(timeout_sec=1.0)

@@ -29,6 +29,7 @@ warning), as ros2_control's controller manager does.
 from __future__ import annotations
 
 import ctypes
+import gc
 import os
 
 _PR_SET_NAME = 15
@@ -94,6 +95,25 @@ def raise_other_threads(priority: int) -> str:
     return f"SCHED_FIFO {priority} ({raised} threads)"
 
 
+def lower_all_threads() -> int:
+    """Normal scheduling for every thread of this process (the end of a run: a thread that
+    spins while the process shuts down must not keep the others of its FIFO priority off
+    the CPU); returns how many threads were lowered."""
+    lowered = 0
+    try:
+        tids = [int(t) for t in os.listdir("/proc/self/task")]
+    except OSError:
+        return 0
+    for tid in tids:
+        try:
+            if os.sched_getscheduler(tid) != os.SCHED_OTHER:
+                os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
+                lowered += 1
+        except (OSError, AttributeError):
+            continue
+    return lowered
+
+
 def cpu_jiffies() -> tuple[int, int]:
     """(steal, total) jiffies of all CPUs since boot, from /proc/stat ((0, 0) elsewhere)."""
     try:
@@ -107,3 +127,17 @@ def cpu_jiffies() -> tuple[int, int]:
 def steal_percent(before: tuple[int, int], after: tuple[int, int]) -> float:
     """Percent of all CPU time between two :func:`cpu_jiffies` readings that was stolen."""
     return round(100.0 * (after[0] - before[0]) / max(after[1] - before[1], 1), 2)
+
+
+def freeze_start_up_objects(collect: bool = False) -> bool:
+    """``gc.freeze()`` (after a ``gc.collect()`` with ``collect``, which only a process
+    whose loop does not run yet can afford): the objects that exist now are never
+    scanned again.  ``ROS_PLUMBING_GC_FREEZE=0`` in the environment leaves the collector
+    as Python has it (only to measure what the freeze buys: docs/PERFORMANCE.md).
+    Returns whether it froze."""
+    if os.environ.get("ROS_PLUMBING_GC_FREEZE", "1") == "0":
+        return False
+    if collect:
+        gc.collect()
+    gc.freeze()
+    return True

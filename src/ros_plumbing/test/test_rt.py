@@ -84,3 +84,23 @@ def test_steal_percent_and_cpu_jiffies():
     a = cpu_jiffies()
     b = cpu_jiffies()
     assert b[0] >= a[0] and b[1] >= a[1] and 0.0 <= steal_percent(a, b) <= 100.0
+
+
+def test_lower_all_threads_returns_a_fifo_process_to_normal_scheduling():
+    """The end of a node's run: every thread back to SCHED_OTHER (checked in a child
+    process, which raises itself first where permitted)."""
+    import subprocess
+    import sys
+    code = ("import os, threading, time\n"
+            "from ros_plumbing.rt import raise_other_threads, lower_all_threads\n"
+            "ev = threading.Event(); t = threading.Thread(target=ev.wait); t.start()\n"
+            "r = raise_other_threads(10)\n"
+            "n = lower_all_threads()\n"
+            "left = [x for x in os.listdir('/proc/self/task') if os.sched_getscheduler(int(x)) != os.SCHED_OTHER]\n"
+            "ev.set(); t.join()\n"
+            "print(r, n, len(left))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60).stdout.split()
+    raised_ok = out[0] == "SCHED_FIFO"
+    assert int(out[-1]) == 0, out                    # nothing left at FIFO
+    if raised_ok:
+        assert int(out[-2]) >= 2, out                # the main thread and the waiting one were lowered
