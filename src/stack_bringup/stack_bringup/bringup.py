@@ -107,21 +107,29 @@ def _cpu_seconds(pid: int) -> float | None:
         return None
 
 
-def wait_for_publisher(node, topic: str, stack: "Stack", timeout: float, settle: float = 0.3,
+#: what the nodes started before the bridge publish and the recording takes: the bridge
+#: starts once this process sees a publisher of each (volatile streams give a late
+#: subscriber nothing of what was sent before it matched)
+BEFORE_BRIDGE_TOPICS = ("controller_state", "effort_command", "pose", "configuration", "desired")
+
+
+def wait_for_publisher(node, topics, stack: "Stack", timeout: float, settle: float = 0.3,
                        stop=lambda: False) -> str:
-    """Wait until ``node`` sees a publisher of ``topic`` (relative to its namespace), then
-    ``settle`` s more for the other side of the match; "" or why not (``stop()``: give up)."""
+    """Wait until ``node`` sees a publisher of each of ``topics`` (a name or names,
+    relative to its namespace), then ``settle`` s more for the other side of the match;
+    "" or why not (``stop()``: give up)."""
     t0 = time.monotonic()
-    name = node.resolve_topic_name(topic)
-    while node.count_publishers(name) == 0:
-        dead = stack.dead()
-        if dead:
-            return stack.exited(dead[0])
-        if stop():
-            return "stopped"
-        if time.monotonic() - t0 > timeout:
-            return f"no publisher of {name} within {timeout:.0f} s"
-        time.sleep(0.05)
+    for topic in ((topics,) if isinstance(topics, str) else topics):
+        name = node.resolve_topic_name(topic)
+        while node.count_publishers(name) == 0:
+            dead = stack.dead()
+            if dead:
+                return stack.exited(dead[0])
+            if stop():
+                return "stopped"
+            if time.monotonic() - t0 > timeout:
+                return f"no publisher of {name} within {timeout:.0f} s"
+            time.sleep(0.05)
     time.sleep(settle)
     return ""
 
@@ -258,6 +266,9 @@ def run_stack(robot: str, controller: str, mode: str, duration: float, out: str,
     params = {k: list(v) for k, v in (extra or {}).items()}
     params.setdefault("controller", []).insert(0, f"controller:={controller}")
     params.setdefault("bridge", []).insert(0, f"backend:={backend}")
+    # the realtime auto-enable waits for the readers of joint_states (trajectory, forward
+    # kinematics, and the recording): their DDS matching stalls the bridge for 0.33 s
+    params["bridge"].insert(1, f"auto_enable_readers:={2 + (1 if record else 0)}")
     params.setdefault("trajectory", []).insert(0, f"trajectory.duration:={float(duration)}")
     stack = Stack(robot, mode, params, env, out)
     enable_cmd = f"ros2 service call /{robot}/enable std_srvs/srv/Trigger"
@@ -336,7 +347,8 @@ def run_stack(robot: str, controller: str, mode: str, duration: float, out: str,
                 if enable and not enabled and recorder.enable_client.service_is_ready():
                     enabled = True
                     call_enable()
-                elif not enable and not noticed and now - recorder.state_since > DISABLED_NOTICE_S:
+                elif not enable and not noticed and now - recorder.state_since > DISABLED_NOTICE_S \
+                        and "auto_enable waits" not in s.reason:
                     noticed = True
                     notes["enable"] = "waited for the enable service"
                     _say(f"the bridge is disabled ({s.reason}) and waits for `{enable_cmd}` (or run the "
@@ -361,10 +373,10 @@ def run_stack(robot: str, controller: str, mode: str, duration: float, out: str,
         try:
             for name in START_ORDER[:-1]:
                 stack.start(name)
-            # the bridge last, once the recorder is matched with the controller's state stream:
-            # a volatile stream gives a late subscriber nothing of what was sent before, and a
+            # the bridge last, once the recorder is matched with the other nodes' streams: a
+            # volatile stream gives a late subscriber nothing of what was sent before, and a
             # record that starts late would silently be a different run
-            why = wait_for_publisher(recorder, "controller_state", stack, timeout=180.0, stop=finished.done)
+            why = wait_for_publisher(recorder, BEFORE_BRIDGE_TOPICS, stack, timeout=180.0, stop=finished.done)
             if why:
                 if why != "stopped":
                     outcome.fail(why)
@@ -383,6 +395,7 @@ def run_stack(robot: str, controller: str, mode: str, duration: float, out: str,
             if bag is not None:
                 executor.spin_until_future_complete(rclpy.task.Future(), timeout_sec=0.3)  # in flight
                 bag.close({"status": outcome.status, "why": outcome.why})
+                notes["recording"] = bag.summary()
             executor.shutdown(timeout_sec=1.0)
             recorder.destroy_node()
             if bag is not None:
@@ -462,6 +475,8 @@ def _report(robot, controller, mode, backend, desc, out, stack, recorder, outcom
            "trajectory": None if recorder.trajectory is None else {
                "t0_ns": recorder.trajectory.t0_ns, "pauses": recorder.trajectory.pauses,
                "stood_s": recorder.trajectory.stood_s, "state": recorder.trajectory.state}}
+    if "recording" in notes:
+        ros["recording"] = notes.pop("recording")
     if outcome.t_failed is not None:
         ros["failure_to_stopped_s"] = round(time.monotonic() - outcome.t_failed, 2)
     exit_code = 0 if ok else INTERRUPTED_EXIT.get(outcome.signal, 1) if outcome.status == "interrupted" else 1

@@ -35,7 +35,8 @@ def stack_launch_description(robot: str, package: str, backend: str, params_file
              parameters=common),
         Node(package=package, executable="trajectory", namespace=robot, output="screen", parameters=common),
         Node(package=package, executable="bridge", namespace=robot, output="screen",
-             parameters=common + [{"backend": LaunchConfiguration("backend"),
+             # the realtime auto-enable waits for the two readers of joint_states started here
+             parameters=common + [{"backend": LaunchConfiguration("backend"), "auto_enable_readers": 2,
                                    "can.interface": LaunchConfiguration("can_interface"),
                                    "can.channel": LaunchConfiguration("can_channel")}]),
     ]

@@ -246,6 +246,13 @@ class Record(Node):
             self.bag.close()
             self.closed = True
 
+    def summary(self) -> dict:
+        """What was recorded (the report's ``ros.recording``, as stack_bringup.report gives
+        it from the file): the file, whether it was closed, messages per topic."""
+        with self.lock:
+            return {"file": os.path.basename(getattr(self.bag, "path", "") or "(memory)"), "complete": self.bag.closed,
+                    "messages": {self.resolve_topic_name(t): c for t, c in self.counts.items()}}
+
     def on_shutdown(self) -> None:
         self.close()
 
