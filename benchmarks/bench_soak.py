@@ -40,6 +40,7 @@ import tempfile
 import threading
 import time
 
+from bench_stack import latency_budget        # this directory (python puts it on sys.path)
 from ros_plumbing.rt import cpu_jiffies, steal_percent
 from stack_bringup.bringup import NODES, run_stack
 
@@ -191,6 +192,7 @@ def main(argv=None) -> int:
         "rms_error_mm": m["rms_error_mm"], "max_error_mm": m["max_error_mm"],
         "rss": sampler.summary(doc["ros"]["wall_time_s"]), "processes": doc["ros"]["processes"],
         "cpu_percent_running": doc["ros"]["cpu_percent_running"],
+        "latency_budget": latency_budget(doc["ros"]["diagnostics"]),
     })
     text = json.dumps(out, indent=2)
     print(text)

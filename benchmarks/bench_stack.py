@@ -83,6 +83,44 @@ def bare_loop(seconds: float, priority: int = 50) -> dict:
     return out
 
 
+#: the sensor -> command path, in order: (node, diagnostics key of a sample's age there)
+HOPS = (("hw_bridge", "age_joint_states_out_us"), ("forward_kinematics", "age_joint_states_in_us"),
+        ("forward_kinematics", "age_pose_out_us"), ("controller", "age_pose_in_us"),
+        ("controller", "age_command_out_us"))
+
+
+def _summary(text) -> dict:
+    """'p50=1, p99=2, ...' (ros_plumbing.diagnostics of a RollingStats summary) -> dict."""
+    out = {}
+    for part in str(text or "").split(","):
+        k, sep, v = part.strip().partition("=")
+        if sep:
+            out[k] = _num(v)
+    return out
+
+
+def latency_budget(diagnostics: dict) -> dict:
+    """Per point of the path, the age of a sample (µs since its deadline on the bridge's
+    CLOCK_MONOTONIC) p50 / p99, and the bridge's command age at application; each hop's
+    share is the difference of consecutive p50s."""
+    points = []
+    for node, key in HOPS:
+        s = _summary(diagnostics.get(node, {}).get(key))
+        points.append({"at": f"{node}.{key[4:-3]}", "p50_us": s.get("p50"), "p99_us": s.get("p99"),
+                       "count": s.get("count")})
+    b = diagnostics.get("hw_bridge", {})
+    points.append({"at": "hw_bridge.command_applied", "p50_us": _num(b.get("command_age_p50_us")),
+                   "p99_us": _num(b.get("command_age_p99_us")), "count": _num(b.get("commands_applied"))})
+    prev = 0.0
+    for p in points:
+        if isinstance(p["p50_us"], float):
+            p["hop_p50_us"] = round(p["p50_us"] - prev, 1)
+            prev = p["p50_us"]
+    return {"points": points, "trajectory_joint_states_in": _summary(diagnostics.get("trajectory", {}).get(
+        "age_joint_states_in_us")), "controller_desired_in": _summary(diagnostics.get("controller", {}).get(
+        "age_desired_in_us"))}
+
+
 def inprocess_reference(desc, controller: str, duration: float) -> dict:
     """The in-process figures a realtime run is compared with: hardware effects and one
     sample of delay (what the stack's sensor -> command path costs at best)."""
@@ -132,6 +170,7 @@ def main(argv=None) -> int:
                        "node_scheduling": {k: v.get("scheduling") for k, v in doc["ros"]["diagnostics"].items()
                                            if k != "hw_bridge"},
                        "error": doc.get("error")})
+            rt["latency_budget"] = latency_budget(doc["ros"]["diagnostics"])
             out["realtime"] = rt
         if args.lockstep > 0:
             doc = run_stack(args.robot, args.controller, "lockstep", args.lockstep, os.path.join(tmp, "ls"),

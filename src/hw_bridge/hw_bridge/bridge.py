@@ -328,6 +328,7 @@ class BridgeCore:
         self.rejected = {k: 0 for k in REJECT_REASONS}
         self._t_started = None
         self._auto_enable_pending = False
+        self._auto_enable_hold = ""          # why the auto-enable waits ('' = it does not)
         self.scheduling = "not started"
 
     # ================================================================ public API
@@ -537,6 +538,14 @@ class BridgeCore:
                 self.c["interlock_faults"] += 1
                 self._fault(reason)
 
+    def hold_auto_enable(self, why: str) -> None:
+        """Keep the start-up auto-enable waiting while ``why`` is not empty (the node holds
+        it until the DDS matching of its publications is over: a process publishing while
+        a reader of another process matches stalled for 0.33 s, over the DAQ's 100 ms
+        watchdog, docs/PERFORMANCE.md); an explicit :meth:`enable` is not held."""
+        with self._lock:
+            self._auto_enable_hold = why
+
     def estop(self) -> tuple[bool, str]:
         """Latch zero output until :meth:`enable`."""
         with self._lock:
@@ -616,7 +625,17 @@ class BridgeCore:
                         and applied >= self._stamp(k - APPLYING_WINDOW))
             return {"state": STATE_NAMES[self.state], "reason": self.reason, "sample": k,
                     "accept_from_ns": self._stamp(self._accept_from_k), "applied_ns": -1 if applied is None else applied,
-                    "applying": applying, "commands_applied": self._applied_before_k, "epoch": self._epoch}
+                    "applying": applying, "commands_applied": self._applied_before_k, "epoch": self._epoch,
+                    "monotonic_offset_ns": self.monotonic_offset_ns}
+
+    @property
+    def monotonic_offset_ns(self) -> int:
+        """A sample's stamp minus its deadline on the loop's clock (CLOCK_MONOTONIC in the
+        node), so that another process of this host can tell a sample's age on that clock
+        (the per-hop latency budget); 0 in lockstep (stamps are k dt) and before the loop ran."""
+        if self.cfg.lockstep or self._mono0 is None:
+            return 0
+        return self.stamp0_ns - self._mono0
 
     @property
     def state_name(self) -> str:
@@ -885,7 +904,9 @@ class BridgeCore:
         # auto-enable: lockstep before SYNC(0) (the DAQ's watchdog counts periods there);
         # realtime once a sample has been published, so that first-call costs (the first
         # publish, ...) are paid while the DAQ is still disabled and its watchdog idle
-        if self._auto_enable_pending and (self.cfg.lockstep or self._k_last_published is not None):
+        if self._auto_enable_pending and self._auto_enable_hold and self.state == DISABLED:
+            self.reason = f"disabled: auto_enable waits: {self._auto_enable_hold}"
+        elif self._auto_enable_pending and (self.cfg.lockstep or self._k_last_published is not None):
             self._auto_enable_pending = False
             if self.state == DISABLED:
                 why = self._enable_blocked(need_sample=False)

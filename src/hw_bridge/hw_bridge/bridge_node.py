@@ -54,6 +54,8 @@ from robot_models.base import ConfigError
 from robot_models.description import load_description
 from robot_models.simulation.signal_chain import SignalChain
 from ros_plumbing import bridge_state
+from ros_plumbing import diagnostics as diag
+from ros_plumbing.stats import SampleAges
 from ros_plumbing.cdr import JointStateWriter, locate_float64_multiarray
 from ros_plumbing.messages import STAMP_WORDS, Rejection, check_stamp, check_words, effort_codec, joint_state
 from ros_plumbing.node_main import (LOCKSTEP_HISTORY, NodeConfigError, freeze_start_up_objects, run, served_qos,
@@ -74,6 +76,13 @@ PUBLISHERS_INTERLOCK = "effort_command publishers"
 #: the graph is asked for the publishers' names at least this often [s] (and at once when
 #: the number of matched publishers changes)
 PUBLISHER_RECHECK = 1.0
+#: realtime auto-enable: once ``auto_enable_readers`` readers of joint_states matched (and
+#: 0.3 s more), or, that parameter 0, once their number has not changed for MATCH_SETTLE_S
+#: (readers matched up to 1.7 s apart here); at the latest AUTO_ENABLE_MAX_WAIT s after start.  The DDS matching of a
+#: reader of another process stalled this whole process for 0.33 s (in 12 of ~60 start-ups
+#: here), over the DAQ's 100 ms watchdog: it must happen while the DAQ is disabled.
+MATCH_SETTLE_S = 2.0
+AUTO_ENABLE_MAX_WAIT = 15.0
 
 
 class BridgeNode(Node):
@@ -356,6 +365,7 @@ class BridgeNode(Node):
             f"{robot} ({n} axes) via {self.hardware_id}, {mode}, {'CAN FD' if fd else 'classic CAN'} layout, "
             f"QoS {'reliable' if self.reliable else 'best effort'}, auto_enable {auto_enable}")
         stamp0 = 0 if self.lockstep else self.get_clock().now().nanoseconds
+        self.ages = SampleAges("joint_states_out")     # the per-hop budget's first point
         self.core = BridgeCore(cfg, bus, on_sample=self._publish_sample, stamp0_ns=stamp0,
                                on_event=self._on_core_event)
         # executor_priority for every thread of this process, when the process is the
@@ -372,6 +382,16 @@ class BridgeNode(Node):
             # no full collection of the start-up objects once the loop runs (130-600 ms on a
             # busy VM: over the DAQ's 100 ms watchdog): collected and frozen now
             freeze_start_up_objects(collect=True)
+        self._settle = None
+        self._readers_expected = self._declare(
+            "auto_enable_readers", 0, "realtime auto_enable: wait until this many subscribers of joint_states "
+            "matched (the stack's nodes; the bringup and the launch files set it) before enabling, because the "
+            "DDS matching of a reader stalled the bridge process for 0.33 s; 0: until their number has not "
+            f"changed for {MATCH_SETTLE_S:g} s (at most {AUTO_ENABLE_MAX_WAIT:g} s)", lo=0, hi=1000)
+        if auto_enable and not self.lockstep:
+            self.core.hold_auto_enable("the readers of joint_states are still matching (DDS discovery)")
+            self._settle = {"count": -1, "since": time.monotonic(), "t0": time.monotonic()}
+            self._settle_timer = self.create_timer(0.05, self._settle_auto_enable)
         self.core.start()
 
     def open_sim_bus(self) -> Transport:
@@ -419,6 +439,8 @@ class BridgeNode(Node):
                 self._js_msg = joint_state(s.stamp_ns, self.joint_names, s.position, s.velocity, s.effort,
                                            msg=self._js_msg)
                 self._js_pub.publish(self._js_msg)
+            self.ages.offset_ns = self.core.monotonic_offset_ns
+            self.ages.mark("joint_states_out", s.stamp_ns)
         except Exception as exc:  # noqa: BLE001 - e.g. the context shutting down under the loop thread
             if rclpy.ok():
                 self.get_logger().error(f"joint_states publish failed: {exc}", throttle_duration_sec=1.0)
@@ -519,6 +541,25 @@ class BridgeNode(Node):
                      f"{': ' + text if text else ''}")
             self.core.set_interlock(PUBLISHERS_INTERLOCK, "")
 
+    def _settle_auto_enable(self) -> None:
+        """Release the realtime auto-enable once the readers of joint_states stopped
+        changing for MATCH_SETTLE_S (at least one), or after AUTO_ENABLE_MAX_WAIT."""
+        st = self._settle
+        if st is None:
+            return
+        now = time.monotonic()
+        count = self._js_pub.get_subscription_count()
+        if count != st["count"]:
+            st["count"], st["since"] = count, now
+        want = self._readers_expected
+        settled = (count >= want and now - st["since"] >= 0.3) if want else (count > 0 and now - st["since"] >= MATCH_SETTLE_S)
+        if settled or now - st["t0"] >= AUTO_ENABLE_MAX_WAIT:
+            self._settle = None
+            self._settle_timer.cancel()
+            self.core.hold_auto_enable("")
+            self._events.append((20, f"auto_enable: {count} reader(s) of joint_states matched, "
+                                     f"{'settled' if settled else 'not settled'} after {now - st['t0']:.1f} s"))
+
     def _publish_link_state(self) -> None:
         if self.core is None or not rclpy.ok():
             return
@@ -550,7 +591,8 @@ class BridgeNode(Node):
         st.level = (DiagnosticStatus.ERROR if state == FAULT else
                     DiagnosticStatus.WARN if state in (ESTOP, TIMEOUT) else DiagnosticStatus.OK)
         st.message = f"{snap['state']}: {snap['reason']}"
-        values = diagnostic_values(snap) + [("executor_scheduling", getattr(self, "executor_scheduling", "not set")),
+        values = diagnostic_values(snap) + [(k, diag.fmt(v)) for k, v in self.ages.summary().items()] + [
+                                            ("executor_scheduling", getattr(self, "executor_scheduling", "not set")),
                                             ("effort_command_publishers", "{}: {}".format(*self._cmd_publishers))]
         st.values = [KeyValue(key=k, value=v) for k, v in values]
         arr = DiagnosticArray()

@@ -377,3 +377,31 @@ def test_random_frames_never_crash_the_bridge(make_pair, channel, batch):
         assert command_sets(drain(sniffer, 0.05), 6)[-1][1] == [0] * 6
     core.shutdown()
     dev.stop()
+
+
+def test_monotonic_offset_maps_a_stamp_to_its_deadline_on_the_loop_clock(make_pair):
+    """bridge_state's monotonic_offset_ns: stamp of sample k minus the offset is the
+    deadline of sample k on the loop's clock (mono0 + k dt), so the nodes of this host
+    time their hops from it (stats.SampleAges)."""
+    import threading
+    import time
+
+    got = []
+    done = threading.Event()
+
+    def on_sample(s):
+        got.append(s)
+        if len(got) >= 20:
+            done.set()
+
+    core, dev, sniffer = make_pair(robot=6, auto_enable=True, device_kw=SLOW_DAQ, on_sample=on_sample,
+                                   stamp0_ns=1_797_000_000_000_000_000)
+    assert done.wait(60), f"only {len(got)} samples"
+    off = core.monotonic_offset_ns
+    mono0 = core.stamp0_ns - off
+    assert off != 0 and core.link_state()["monotonic_offset_ns"] == off
+    for s in got:
+        assert s.stamp_ns - off == mono0 + s.k * core.dt_ns
+    # and the deadline was in the past when the sample was published, by less than the run
+    assert 0 < time.monotonic_ns() - (got[-1].stamp_ns - off) < 60e9
+    core.stop()

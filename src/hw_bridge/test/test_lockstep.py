@@ -215,3 +215,9 @@ def test_link_state_counts_the_commands_of_the_periods_before_its_sample(pair):
         assert before["sample"] == after["sample"] == k
         # enabled before SYNC(0): the commands of samples 0..k-1 were applied before period k
         assert before["commands_applied"] == after["commands_applied"] == k, (k, before, after)
+
+
+def test_monotonic_offset_is_zero_in_lockstep(pair):
+    """Lockstep stamps are k dt, not times: no offset, so no node times a hop from them."""
+    core, *_ = run_lockstep(pair, 5, lambda k, s: np.zeros(2))
+    assert core.monotonic_offset_ns == 0 and core.link_state()["monotonic_offset_ns"] == 0

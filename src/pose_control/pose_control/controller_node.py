@@ -43,7 +43,7 @@ from ros_plumbing import diagnostics as diag
 from ros_plumbing import parameters as params
 from ros_plumbing.inputs import BridgeLink, InputWatch, check_all, with_inputs
 from ros_plumbing.messages import controller_state_codec, desired_codec, effort_codec, pose_codec
-from ros_plumbing.stats import RollingStats
+from ros_plumbing.stats import RollingStats, SampleAges
 from ros_plumbing.node_main import NodeConfigError, run, stream_qos
 
 GAIN_KEYS = ("kp", "kv", "ki", "integral_limit", "lambda", "kd", "gamma", "theta0")
@@ -99,6 +99,7 @@ class ControllerNode(Node):
         self.frozen_why = "no bridge_state received yet"     # why the law does not adapt ('' adapting)
         self.last_reason = ""
         self.compute_us = RollingStats()
+        self.ages = SampleAges("pose_in", "desired_in", "command_out")
         self.throttle = diag.Throttle()
         qos = stream_qos(reliable)
         self.cmd_pub = self.create_publisher(Float64MultiArray, "effort_command", qos)
@@ -137,6 +138,8 @@ class ControllerNode(Node):
         if stamp is None:
             return self._reject(f"pose rejected: {why}")
         self.pose_watch.seen()
+        self.ages.offset_ns = self.link.monotonic_offset_ns
+        self.ages.mark("pose_in", stamp)
         self.pose = (stamp, payload)
         self.step()
 
@@ -145,6 +148,7 @@ class ControllerNode(Node):
         if stamp is None:
             return self._reject(f"desired rejected: {why}")
         self.desired_watch.seen()
+        self.ages.mark("desired_in", stamp)      # negative: references arrive a period ahead
         self.desired[stamp] = payload
         if len(self.desired) > 8:
             del self.desired[min(self.desired)]
@@ -206,6 +210,7 @@ class ControllerNode(Node):
             return
         cmd = self.effort_codec.serialized(ps, out.tau)
         self.cmd_pub.publish(cmd)
+        self.ages.mark("command_out", ps)
         self.last_command = cmd
         self.counts["commands"] += 1
         if not engaged:
@@ -255,6 +260,7 @@ class ControllerNode(Node):
         values.update(ages)
         values["adapting"] = not self.frozen_why
         values["compute_us"] = self.compute_us.summary()
+        values.update(self.ages.summary())
         values["controller"] = self.ctrl.name
         values["scheduling"] = self.scheduling
         st = diag.status(f"{self.get_namespace().strip('/')}/controller", self.model.name, level, msg, values)

@@ -25,9 +25,9 @@ from std_msgs.msg import Float64MultiArray
 
 from ros_plumbing import diagnostics as diag
 from ros_plumbing import parameters as params
-from ros_plumbing.inputs import InputWatch, check_all, with_inputs
+from ros_plumbing.inputs import BridgeLink, InputWatch, check_all, with_inputs
 from ros_plumbing.messages import JointStateInput, joint_state, pose_codec
-from ros_plumbing.stats import RollingStats
+from ros_plumbing.stats import RollingStats, SampleAges
 from ros_plumbing.node_main import run, served_qos, stream_qos
 
 from .markers import MAX_RATE_HZ, MarkerPublisher
@@ -56,6 +56,7 @@ class ForwardKinematicsNode(Node):
         self.last_reason = ""
         self.min_margins = {}
         self.compute_us = RollingStats()
+        self.ages = SampleAges("joint_states_in", "pose_out")
         self.throttle = diag.Throttle()
         qos = stream_qos(reliable)
         self.pose_pub = self.create_publisher(Float64MultiArray, "pose", qos)
@@ -65,6 +66,8 @@ class ForwardKinematicsNode(Node):
         # raw: the bytes are read in place (ros_plumbing.cdr), rclpy's message objects cost ~10x
         self.sub = self.create_subscription(JointState, "joint_states", self.on_joint_states, qos, raw=True)
         self.js_watch = InputWatch("joint_states", self.input_timeout, self.get_logger())
+        # only for the bridge's clock offset (the per-hop latency budget), not a watched input
+        self.link = BridgeLink(self, self.input_timeout)
         self.diag_pub = self.create_publisher(diag.DiagnosticArray, "/diagnostics", 10)
         self.create_timer(0.5, self.publish_diagnostics)
         self.create_timer(0.1, self._check_inputs)
@@ -76,6 +79,9 @@ class ForwardKinematicsNode(Node):
         t0 = time.perf_counter_ns()
         stamp, q, qd, why = self.js_in.read(raw)
         self.js_watch.seen()
+        self.ages.offset_ns = self.link.monotonic_offset_ns
+        if stamp is not None:
+            self.ages.mark("joint_states_in", stamp)
         if q is None:
             self.rejected += 1
             self._warn(f"joint_states rejected: {why}")
@@ -93,6 +99,7 @@ class ForwardKinematicsNode(Node):
         p[2 * n:2 * n + mm] = st.rho
         p[2 * n + mm:] = st.rho_dot
         self.pose_pub.publish(self.codec.serialized(stamp, p))
+        self.ages.mark("pose_out", stamp)
         if self.published % self.config_divider == 0:
             self._publish_configuration(stamp, st)
         self.published += 1
@@ -144,7 +151,7 @@ class ForwardKinematicsNode(Node):
             level, msg = diag.WARN, f"near a singularity: smallest measure {margin:.3f}"
         level, msg, ages = with_inputs(level, msg, [self.js_watch])
         values = {"published": self.published, "failed": self.failed, "rejected": self.rejected,
-                  "compute_us": self.compute_us.summary(), **ages}
+                  "compute_us": self.compute_us.summary(), **ages, **self.ages.summary()}
         values.update({f"min_{k}": v for k, v in self.min_margins.items()})
         values["scheduling"] = self.scheduling
         self.min_margins = {}

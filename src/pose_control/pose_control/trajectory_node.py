@@ -61,6 +61,7 @@ from ros_plumbing import parameters as params
 from ros_plumbing.inputs import BridgeLink, InputWatch, check_all, with_inputs
 from ros_plumbing.messages import JointStateInput, desired_codec
 from ros_plumbing.node_main import NodeConfigError, run, stream_qos
+from ros_plumbing.stats import SampleAges
 
 from .replan import Rejoin
 
@@ -151,6 +152,7 @@ class TrajectoryNode(Node):
         self.rejected = 0
         self.last_reason = ""
         self.throttle = diag.Throttle()
+        self.ages = SampleAges("joint_states_in")
         self.pub = self.create_publisher(Float64MultiArray, "desired", stream_qos(reliable, depth=4))
         self.state_pub = self.create_publisher(DiagnosticStatus, trajectory_state.TOPIC, bridge_state.qos())
         self.js_in = JointStateInput(m.joint_names)
@@ -171,6 +173,8 @@ class TrajectoryNode(Node):
             self._reject(f"joint_states rejected: {why}")
             return
         self.js_watch.seen()
+        self.ages.offset_ns = self.link.monotonic_offset_ns
+        self.ages.mark("joint_states_in", stamp)
         if stamp == self.last_stamp and stamp in self.sent:
             # the bridge publishes this sample again: it waits for its command (lockstep)
             for s in (stamp, stamp + self.dt_ns):
@@ -386,6 +390,7 @@ class TrajectoryNode(Node):
                   "finished": st.state == "finished", "t0_ns": st.t0_ns, "pauses": st.pauses,
                   "stood_s": st.stood_s, "scheduling": self.scheduling}
         values.update(ages)
+        values.update(self.ages.summary())
         status = diag.status(self._diag_name(), self.model.name, level, msg, values)
         self.diag_pub.publish(diag.diagnostics_msg(self, [status]))
 

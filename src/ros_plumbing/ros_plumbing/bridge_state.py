@@ -14,7 +14,9 @@ local (depth 1), so a node that starts late gets the current state at once:
               command of one of the last few samples was applied),
               ``commands_applied`` (before sample k's period began: two states give
               the commands applied in the periods between them), ``epoch`` (counts the enables: a new epoch means the
-              loop was opened and closed again)
+              loop was opened and closed again), ``monotonic_offset_ns`` (a sample's
+              stamp minus its deadline on the bridge host's CLOCK_MONOTONIC: the nodes of
+              that host time their hops with it; 0 in lockstep)
 
 :func:`encode` and :func:`decode` are the one definition of that layout; ROS-free
 apart from the message type.  ``ros2 topic echo /fivebar/bridge_state`` shows it as is.
@@ -40,6 +42,7 @@ class BridgeState:
     applying: bool = False
     commands_applied: int = 0
     epoch: int = 0
+    monotonic_offset_ns: int = 0
 
     @property
     def closed(self) -> bool:
@@ -62,7 +65,8 @@ def encode(s: BridgeState, name: str, hardware_id: str = "") -> DiagnosticStatus
                   KeyValue(key="applied_ns", value=str(s.applied_ns)),
                   KeyValue(key="applying", value="true" if s.applying else "false"),
                   KeyValue(key="commands_applied", value=str(s.commands_applied)),
-                  KeyValue(key="epoch", value=str(s.epoch))]
+                  KeyValue(key="epoch", value=str(s.epoch)),
+                  KeyValue(key="monotonic_offset_ns", value=str(s.monotonic_offset_ns))]
     return msg
 
 
@@ -77,7 +81,8 @@ def decode(msg: DiagnosticStatus) -> tuple[BridgeState | None, str]:
                            accept_from_ns=int(v.get("accept_from_ns", 0)),
                            applied_ns=int(v.get("applied_ns", -1)), applying=v.get("applying") == "true",
                            commands_applied=int(v.get("commands_applied", 0)),
-                           epoch=int(v.get("epoch", 0))), ""
+                           epoch=int(v.get("epoch", 0)),
+                           monotonic_offset_ns=int(v.get("monotonic_offset_ns", 0))), ""
     except (KeyError, ValueError) as exc:
         return None, f"bridge_state: malformed ({exc})"
 

@@ -27,15 +27,15 @@ class Throttle:
 def status(name: str, hardware_id: str, level, message: str, values: dict) -> DiagnosticStatus:
     """A DiagnosticStatus; ``level`` is one of OK, WARN, ERROR, STALE below."""
     st = DiagnosticStatus(level=level, name=name, message=message, hardware_id=hardware_id)
-    st.values = [KeyValue(key=str(k), value=_fmt(v)) for k, v in values.items()]
+    st.values = [KeyValue(key=str(k), value=fmt(v)) for k, v in values.items()]
     return st
 
 
-def _fmt(v) -> str:
+def fmt(v) -> str:
     if isinstance(v, float):
         return f"{v:.6g}"
     if isinstance(v, dict):
-        return ", ".join(f"{k}={_fmt(x)}" for k, x in v.items())
+        return ", ".join(f"{k}={fmt(x)}" for k, x in v.items())
     return str(v)
 
 

@@ -138,6 +138,12 @@ class BridgeLink:
                                            != (s.state, s.epoch, s.applying)):
             self.on_change(prev, s)
 
+    @property
+    def monotonic_offset_ns(self) -> int:
+        """The bridge's stamp minus deadline on CLOCK_MONOTONIC (0: none; stats.SampleAges)."""
+        s = self.state
+        return 0 if s is None else s.monotonic_offset_ns
+
     def fresh(self, now_ns: int | None = None) -> bool:
         return self.state is not None and self.watch.fresh(now_ns)
 

@@ -6,6 +6,7 @@ loop to call a few times per sample); the percentiles are computed only when
 """
 from __future__ import annotations
 
+import time
 from array import array
 
 import numpy as np
@@ -38,3 +39,23 @@ class RollingStats:
         p50, p99 = np.percentile(v, [50, 99])
         return {"p50": float(p50), "p99": float(p99),
                 "max": float(v.max()), "max_all": float(self.max_all), "count": int(self.count)}
+
+
+class SampleAges:
+    """A node's share of the sensor -> command latency: the age of a sample (now on
+    CLOCK_MONOTONIC minus the sample's deadline there) at named points, e.g. when
+    ``joint_states`` arrived and when ``pose`` left.  The deadline is the stamp minus the
+    bridge's ``monotonic_offset_ns`` (ros_plumbing.bridge_state), so it holds for the
+    processes on the bridge's host only; with no offset (lockstep, no bridge_state yet)
+    nothing is recorded.  Summaries go to /diagnostics as ``age_<point>_us``."""
+
+    def __init__(self, *points: str, size: int = 2000):
+        self.stats = {p: RollingStats(size) for p in points}
+        self.offset_ns = 0
+
+    def mark(self, point: str, stamp_ns: int) -> None:
+        if self.offset_ns:
+            self.stats[point].add((time.monotonic_ns() + self.offset_ns - stamp_ns) / 1e3)
+
+    def summary(self) -> dict:
+        return {f"age_{p}_us": st.summary() for p, st in self.stats.items() if st.count}
