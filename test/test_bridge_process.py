@@ -464,3 +464,63 @@ def test_a_second_controller_process_faults_the_bridge_and_blocks_enable():
     assert enabled[0], enabled
     assert any("ERROR" in line and f"{ns}/controller_b" in line for line in out.splitlines()), out[-3000:]
     assert codes == [0] * len(codes), out[-3000:]
+
+
+@pytest.mark.ros
+@pytest.mark.timeout(180)
+def test_realtime_auto_enable_waits_for_the_readers_of_joint_states():
+    """With ``auto_enable_readers:=1`` the sim bridge stays disabled, saying why, until a
+    reader of joint_states matched (the DDS matching of a reader froze the bridge process
+    for 0.33 s, and must happen while the DAQ is disabled); then it enables by itself."""
+    rclpy = pytest.importorskip("rclpy")
+    from diagnostic_msgs.msg import DiagnosticStatus
+    from rclpy.experimental import EventsExecutor
+    from sensor_msgs.msg import JointState
+
+    from ros_plumbing import bridge_state
+
+    proc = subprocess.Popen([sys.executable, "-m", "hw_bridge.bridge_node", "--ros-args", "-r", "__ns:=/hold_test",
+                             "-p", "backend:=sim", "-p", "auto_enable_readers:=1"] + EXTRA,
+                            env=child_env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    out_lines = []
+    threading.Thread(target=lambda: out_lines.extend(proc.stdout), daemon=True).start()
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    states = []
+    try:
+        node = rclpy.create_node("hold_probe", context=ctx)
+        node.create_subscription(DiagnosticStatus, "/hold_test/bridge_state",
+                                 lambda m: states.append((time.monotonic(), bridge_state.decode(m)[0])),
+                                 bridge_state.qos())
+        ex = EventsExecutor(context=ctx)
+        ex.add_node(node)
+        done = rclpy.task.Future()
+
+        def spin():
+            while not done.done():
+                ex.spin_until_future_complete(done, timeout_sec=0.05)
+
+        th = threading.Thread(target=spin, daemon=True)
+        th.start()
+        t0 = time.monotonic()
+        while not any(s and "auto_enable waits" in s.reason for _, s in states) and time.monotonic() - t0 < 150:
+            time.sleep(0.05)
+        assert any(s and "auto_enable waits" in s.reason for _, s in states), "".join(out_lines[-20:])
+        time.sleep(2.0)                            # no reader: it keeps waiting
+        assert states[-1][1].state == "disabled" and "readers of joint_states" in states[-1][1].reason
+        t_reader = time.monotonic()
+        node.create_subscription(JointState, "/hold_test/joint_states", lambda m: None, 10)
+        while states[-1][1].state != "enabled" and time.monotonic() - t_reader < 30:
+            time.sleep(0.05)
+        enabled_at = next((t for t, s in states if s and s.state == "enabled"), None)
+        assert enabled_at is not None and enabled_at > t_reader, "".join(out_lines[-20:])
+        print(f"enabled {enabled_at - t_reader:.2f} s after the reader appeared")
+        rc = stop(proc, signal.SIGINT)
+        done.set_result(True)
+        th.join(5)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        rclpy.try_shutdown(context=ctx)
+    assert rc == 0
+    assert any("auto_enable: 1 reader(s) of joint_states matched, settled" in line for line in out_lines)

@@ -123,7 +123,22 @@ def test_realtime_stack_tracks_like_the_simulation(tmp_path):
     # samples the recorder did not see (a loaded machine drops some) are left out of the RMS;
     # how many is a benchmark figure, here only enough must remain for a meaningful RMS
     assert m["missing_samples"] < 0.5 * m["samples"]
-    assert int(bridge["commands_applied"]) > 0 and bridge["state"] == "enabled"
+    # the state when the experiment's last sample was recorded (the last /diagnostics may
+    # come from the stop, after the controller ended: "timeout")
+    assert int(bridge["commands_applied"]) > 0 and doc["control"]["bridge_state_at_end"]["state"] == "enabled"
+    # the per-hop budget (a sample's age on the bridge's CLOCK_MONOTONIC where each node
+    # takes and gives it): present for every point of the path, in the path's order
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    try:
+        from bench_stack import latency_budget
+    finally:
+        sys.path.pop(0)
+    points = latency_budget(doc["ros"]["diagnostics"])["points"]
+    print("latency budget:", [(p["at"], p["p50_us"], p["p99_us"]) for p in points])
+    p50 = [p["p50_us"] for p in points]
+    assert all(isinstance(x, float) and x > 0 for x in p50), points
+    assert p50 == sorted(p50), points          # each point later than the one before it
+    assert p50[-1] < 20_000                    # a command older than command_timeout is never applied
     if doc["ros"]["trajectory"]["pauses"]:
         # the bridge timed out meanwhile (a stalled process): the path paused and rejoined, so
         # the record is not the experiment's; the report says so, and the path never left the robot

@@ -423,7 +423,9 @@ def _report(robot, controller, mode, backend, desc, out, stack, recorder, outcom
         problems.append(f"non-zero exit codes {bad}")
     rec, missing = recorder.record(desc.chain)
     applied = recorder.applied()
+    end = recorder.state_at_end
     control = {"bridge_state": None if recorder.state is None else dict(recorder.state.__dict__),
+               "bridge_state_at_end": None if end is None else dict(end.__dict__),
                "state_history": recorder.state_history[:40], "enable": notes["enable"],
                "min_applied_percent": min_applied_percent, "max_missing_percent": max_missing_percent,
                "experiment_samples": recorder.N, "missing_samples": missing,

@@ -60,6 +60,7 @@ class Recorder(Node):
         self.state_history: list[dict] = []  # every change of (state, reason), with the time since t_created
         self.closed: bridge_state.BridgeState | None = None   # first state with the loop closed
         self.at_done: bridge_state.BridgeState | None = None  # the state when the last sample was recorded
+        self.at_last: bridge_state.BridgeState | None = None  # ... when the latest sample of the run was
         self.t_created = time.monotonic()
         # the pid of this run's bridge process (set by the bringup when it starts it): an
         # emulated bridge names its in-process link after its pid (hardware_id), so the
@@ -117,6 +118,7 @@ class Recorder(Node):
             self.done.set()           # the last sample of the run (or one after it: samples may skip)
         if not 0 <= k < self.N:
             return
+        self.at_last = self.state
         n = self.model.n
         row = np.asarray(data[STAMP_WORDS:STAMP_WORDS + 5 * n])
         if not np.isnan(self.cstate[k, 0]):
@@ -151,11 +153,16 @@ class Recorder(Node):
         if self.accept_from_ns is None and s.accepting:
             self.accept_from_ns = s.accept_from_ns      # the first enable (for the report)
 
+    @property
+    def state_at_end(self):
+        """The bridge's state when the experiment's last sample (or the latest of them) was recorded."""
+        return self.at_done or self.at_last
+
     def applied(self) -> dict | None:
         """Commands the bridge applied over the experiment: from the first state with the
         loop closed to the state when the last sample was recorded (or the latest one).
         None when the loop never closed."""
-        end = self.at_done or self.state
+        end = self.state_at_end or self.state
         if self.closed is None or end is None:
             return None
         samples = end.sample - self.closed.sample
