@@ -148,7 +148,8 @@ def test_enable_calls_the_bridges_enable_service_and_the_run_succeeds(tmp_path):
     assert b.doc["ok"] is True and b.doc["error"] is None
     assert c["enable"].startswith("called by the bringup (--enable): enabled (was disabled)"), c["enable"]
     assert c["applied_percent"] >= 99.0 and c["missing_samples"] == 0
-    assert c["bridge_state"]["state"] == "enabled" and c["bridge_state"]["epoch"] == 1
+    # at the experiment's last sample (the latest state may be the stop's timeout)
+    assert c["bridge_state_at_end"]["state"] == "enabled" and c["bridge_state_at_end"]["epoch"] == 1
 
 
 def test_another_stack_in_the_same_domain_fails_the_run(tmp_path):

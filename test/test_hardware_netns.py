@@ -73,7 +73,15 @@ def _leftovers() -> list[str]:
         except OSError:
             continue
         if str(RUN) in cmd or "239.74.163." in cmd:
-            out.append(f"{pid}: {cmd}")
+            # only this checkout's processes (its src/ on their PYTHONPATH): another checkout
+            # may run the same test beside this one
+            try:
+                with open(f"/proc/{pid}/environ", "rb") as fh:
+                    mine = str(ROOT / "src").encode() in fh.read()
+            except OSError:
+                mine = True
+            if mine:
+                out.append(f"{pid}: {cmd}")
     return out
 
 

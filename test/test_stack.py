@@ -54,8 +54,9 @@ def test_a_run_where_the_bridge_took_the_robot_from_the_controller_is_no_ok_run(
     # run ended first, the report's check of the counters would say "the bridge took ..."
     assert doc["ok"] is False and doc["exit_code"] == 1
     assert "fault: protection: joint q" in doc["error"] and "beyond its limit 0.05" in doc["error"], doc["error"]
-    # (the bridge's /diagnostics may not have reached the recorder before the stop: 2 Hz)
-    assert doc["ros"]["diagnostics"].get("hw_bridge", {}).get("protection_trips", "1") == "1"
+    # the bridge says so in its own log too (its 2 Hz /diagnostics may all be from before the trip)
+    assert "state fault: protection: joint q" in doc["logs"]["bridge"], doc["logs"]["bridge"]
+    assert doc["ros"]["diagnostics"].get("hw_bridge", {}).get("protection_trips", "0") in ("0", "1")
 
 
 def inprocess(robot, controller, duration, delay):
