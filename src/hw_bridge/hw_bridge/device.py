@@ -159,6 +159,7 @@ class EmulatedDevice:
         self.send_errors = 0
         self.internal_errors = 0
         self.errors_sent = 0
+        self.plant_failures = 0           # the model could not continue (0 or 1: the plant stays dead)
         self.last_error = ""
         self._handlers = {P.SYNC.frame_id: self._on_sync, P.CONTROL.frame_id: self._on_control,
                           P.ESTOP.frame_id: self._on_estop, P.HEARTBEAT.frame_id: self._on_heartbeat}
@@ -205,7 +206,8 @@ class EmulatedDevice:
             self._flush()
         out = {k: getattr(self, k) for k in (
             "syncs", "command_sets", "incomplete_sets", "watchdog_trips", "estops", "malformed_frames",
-            "unknown_frames", "foreign_daq_frames", "bus_errors", "send_errors", "internal_errors", "errors_sent")}
+            "unknown_frames", "foreign_daq_frames", "bus_errors", "send_errors", "internal_errors", "errors_sent",
+            "plant_failures")}
         out["own_echoes"] = self.transport.own_echoes
         return out
 
@@ -436,6 +438,7 @@ class EmulatedDevice:
             self.plant.step(self._effort, h)
         except PlantError as exc:
             self._plant_dead = True
+            self.plant_failures += 1
             self.last_error = str(exc)
             LOG.error("%s: %s", self.name, exc)
             self._fault(self._clock())

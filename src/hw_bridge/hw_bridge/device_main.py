@@ -107,7 +107,8 @@ def main(argv=None, default_robot: str = "fivebar") -> int:
         device.stop()
         for s, h in previous.items():
             signal.signal(s, h)
-    log.info("stopped: %s", device.counters())
+    # one line a supervisor can parse (ast.literal_eval): the counters, the state, the last error
+    log.info("stopped: %s", dict(device.counters(), state=device.state_name, last_error=device.last_error))
     return 0
 
 

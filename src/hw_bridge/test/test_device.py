@@ -266,8 +266,10 @@ def test_plant_failure_faults_the_device(channel):
                 dev.handle(m, now=0.0)
             dev.handle(sync(k), now=0.0)
         assert dev.state == P.DEV_FAULT and not dev.effort.any()
+        assert dev.counters()["plant_failures"] == 1 and "left its limits" in dev.last_error
         dev.handle(control(6, lockstep=1), now=1.0)
         assert dev.state == P.DEV_FAULT               # the mechanism cannot continue
+        assert dev.counters()["plant_failures"] == 1
         codes = {e["code"] for e in of_type(drain(sniffer, 0.5), P.DEVICE_ERROR)}
         assert P.ERROR_CODES["plant_failure"] in codes
     finally:
