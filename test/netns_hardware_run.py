@@ -20,10 +20,20 @@ Scenarios, in order (each on its own multicast group):
   100 000 frames; ``enable`` again; the DAQ killed, restarted, ``enable`` again;
   SIGINT to both.
 
+``python test/netns_hardware_run.py stack [--duration S] [--out DIR]`` is a run of its own
+(its own namespaces, one multicast group): the whole stack as a user starts it against
+hardware, ``hw_bridge.device_main`` and ``stack_bringup.bringup --backend hardware
+--enable`` (bridge, forward kinematics, trajectory and controller, computed torque,
+realtime) over ``udp_multicast``; it reports the bringup's exit code and metrics, the
+DAQ's own counters and log lines, the in-process simulation's figure to compare with,
+and the processes left in the namespace.
+
 ``python test/netns_hardware_run.py flood GROUP COUNT`` is the flood's own process.
 """
 from __future__ import annotations
 
+import argparse
+import ast
 import json
 import math
 import os
@@ -399,9 +409,109 @@ def scenario_loop(probe, dev):
     return out
 
 
+def device_counters(dev):
+    """The DAQ's own figures from its last ``stopped:`` line (hw_bridge.device_main), {} if none."""
+    lines = [line for _, line in dev.lines if "stopped: " in line]
+    try:
+        return ast.literal_eval(lines[-1].split("stopped: ", 1)[1]) if lines else {}
+    except (ValueError, SyntaxError):
+        return {"unparsed": lines[-1]}
+
+
+def namespace_processes():
+    """The processes of this PID namespace other than this one (pid, state, command line)."""
+    out = []
+    for pid in os.listdir("/proc"):
+        if not pid.isdigit() or int(pid) == os.getpid():
+            continue
+        try:
+            with open(f"/proc/{pid}/cmdline", "rb") as fh:
+                cmd = fh.read().replace(b"\0", b" ").decode(errors="replace").strip()
+            with open(f"/proc/{pid}/stat") as fh:
+                state = fh.read().rsplit(")", 1)[1].split()[0]
+        except OSError:
+            continue
+        out.append(f"{pid} {state}: {cmd}")
+    return out
+
+
+#: what the bringup's report and the bridge's diagnostics say about a stack run, copied to the result
+STACK_BRIDGE = ("state", "faults", "fault_causes", "can_foreign_commander", "unknown_frames", "malformed_frames",
+                "feedback_missing", "feedback_late", "timeouts", "missed_deadlines", "skipped_samples",
+                "device_state", "device_watchdog_trips", "protection_trips", "can_own_echoes", "scheduling")
+#: log lines of the DAQ that name a check it failed
+DAQ_TROUBLE = ("plant stopped", "left its limits", "second DAQ", "watchdog:", "internal error", "ERROR", "WARNING")
+
+
+def scenario_stack(duration, out):
+    """The whole stack against the emulated DAQ over udp_multicast, as a user starts it."""
+    result = {"group": GROUP_LOOP, "duration": duration, "out": out}
+    dev = device(GROUP_LOOP)
+    bu = None
+    try:
+        result["device_serving"] = dev.wait_line("serving fivebar", 120)
+        argv = [sys.executable, "-m", "stack_bringup.bringup", "--robot", "fivebar", "--controller",
+                "computed_torque", "--mode", "realtime", "--backend", "hardware",
+                "--param", "bridge:can.interface:=udp_multicast", "--param", f"bridge:can.channel:={GROUP_LOOP}",
+                "--enable", "--duration", str(duration), "--out", out, "--no-plots",
+                # judged by the test from the figures (printed), not by the bringup's 99 % / 1 %:
+                # realtime on this shared VM loses some samples
+                "--min-applied-percent", "50", "--max-missing-percent", "50"]
+        result["command"] = " ".join(argv[1:])
+        t0 = time.monotonic()
+        bu = Child("bringup", argv)
+        try:
+            result["bringup_exit"] = bu.proc.wait(300)
+        except subprocess.TimeoutExpired:
+            result["bringup_exit"] = bu.stop(signal.SIGINT, 30)[0]
+        result["bringup_s"] = round(time.monotonic() - t0, 1)
+        result["device_alive_at_end"] = dev.proc.poll() is None
+        result["device_sigint"] = dev.stop()
+    finally:
+        for child in (bu, dev):
+            if child is not None and child.proc.poll() is None:
+                child.proc.kill()
+    time.sleep(0.3)                                 # the readers take the last lines
+    result["device_counters"] = device_counters(dev)
+    result["device_trouble"] = [line for _, line in dev.lines if any(t in line for t in DAQ_TROUBLE)][:12]
+    result["bringup_tail"] = [line for _, line in bu.lines[-6:]] if bu is not None else []
+    result["leftovers"] = namespace_processes()
+    try:
+        with open(os.path.join(out, "metrics.json")) as fh:
+            doc = json.load(fh)
+    except (OSError, ValueError) as exc:
+        result["metrics"] = f"no metrics.json: {exc}"
+        return result
+    m = doc["controllers"]["computed_torque"]
+    ctl, ros = doc["control"], doc["ros"]
+    bridge = ros["diagnostics"].get("hw_bridge", {})
+    result["metrics"] = {
+        "ok": doc["ok"], "error": doc["error"], "exit_code": doc["exit_code"],
+        "rms_error_mm": m["rms_error_mm"], "max_error_mm": m["max_error_mm"], "samples": m["samples"],
+        "missing_samples": m["missing_samples"], "applied_percent": ctl["applied_percent"],
+        "missing_percent": ctl["missing_percent"], "enable": ctl["enable"],
+        "exit_codes": ros["exit_codes"], "trajectory": ros["trajectory"],
+        "bridge": {k: bridge.get(k) for k in STACK_BRIDGE},
+        "logs": {n: t[-1500:] for n, t in doc.get("logs", {}).items()}}
+    # the figure to compare with, computed once every process has ended (this VM has 2 cores)
+    from robot_models.description import load_description
+    from robot_models.simulate import simulate_one
+    ref = simulate_one(load_description("fivebar"), "computed_torque", duration, True, 1)[1]
+    result["inprocess"] = {"rms_error_mm": ref["rms_error_mm"], "max_error_mm": ref["max_error_mm"]}
+    return result
+
+
 def main():
     if len(sys.argv) > 1 and sys.argv[1] == "flood":
         flood_process(sys.argv[2], int(sys.argv[3]))
+        return 0
+    if len(sys.argv) > 1 and sys.argv[1] == "stack":
+        ap = argparse.ArgumentParser(prog="netns_hardware_run.py stack")
+        ap.add_argument("--duration", type=float, default=5.0, help="seconds of experiment")
+        ap.add_argument("--out", default="/tmp/netns_stack", help="the bringup's output directory")
+        args = ap.parse_args(sys.argv[2:])
+        setup_namespace()
+        print("RESULT " + json.dumps({"stack": scenario_stack(args.duration, args.out)}), flush=True)
         return 0
     setup_namespace()
     result = {}

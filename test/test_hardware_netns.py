@@ -18,7 +18,12 @@ ends with it.  It reports what it saw as JSON; each test below judges one part:
   bridge sends stays on its schedule; ``enable`` afterwards closes the loop again;
 * the DAQ killed: the bridge faults after ``feedback_loss_limit`` (10) samples without
   feedback, naming it; the DAQ restarted: ``enable`` succeeds and commands are applied;
-* SIGINT: exit code 0 within 1 s; no process of the run is left.
+* SIGINT: exit code 0 within 1 s; no process of the run is left;
+* the whole stack (``netns_hardware_run.py stack``, a run in namespaces of its own with
+  one multicast group): ``device_main`` and the bringup with the hardware backend and
+  ``--enable``, computed torque in realtime: the bringup's exit code and report, the
+  tracking against the in-process simulation with one sample of delay, the DAQ's own
+  counters (no plant failure, no second DAQ), no second commander, every process ended.
 
 Skipped, with the reason, where namespaces cannot be created or python-can's
 ``udp_multicast`` lacks ``msgpack``.
@@ -37,7 +42,7 @@ from ros_plumbing.rt import cpu_jiffies, steal_percent
 
 ROOT = Path(__file__).resolve().parents[1]
 RUN = ROOT / "test" / "netns_hardware_run.py"
-PACKAGES = ("robot_models", "ros_plumbing", "pose_control", "hw_bridge")
+PACKAGES = ("robot_models", "ros_plumbing", "pose_control", "hw_bridge", "stack_bringup")
 UNSHARE = ["unshare", "--net", "--pid", "--mount", "--fork", "--kill-child", "--mount-proc"]
 STEAL_LIMIT_PERCENT = 3.0      # above it, timing says nothing about the software (as test_stack.py)
 PER_SAMPLE = 1 + 2             # the five-bar's frames per sample: SYNC, and a command set from the loop
@@ -77,8 +82,9 @@ def _leftovers() -> list[str]:
     return out
 
 
-@pytest.fixture(scope="module")
-def run():
+def _in_namespace(*args, timeout=400):
+    """test/netns_hardware_run.py with ``args`` in namespaces of its own: its RESULT, with the
+    hypervisor's steal during the run and the run's processes left on the host."""
     why = _why_not()
     if why:
         pytest.skip(why)
@@ -87,7 +93,8 @@ def run():
                                         + ([env["PYTHONPATH"]] if env.get("PYTHONPATH") else []))
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     j0 = cpu_jiffies()
-    r = subprocess.run(UNSHARE + [sys.executable, str(RUN)], env=env, capture_output=True, text=True, timeout=400)
+    r = subprocess.run(UNSHARE + [sys.executable, str(RUN), *args], env=env, capture_output=True, text=True,
+                       timeout=timeout)
     steal = steal_percent(j0, cpu_jiffies())
     lines = [x for x in r.stdout.splitlines() if x.startswith("RESULT ")]
     assert r.returncode == 0 and lines, f"exit {r.returncode}; stderr:\n{r.stderr[-6000:]}"
@@ -96,6 +103,11 @@ def run():
     result["leftovers"] = _leftovers()
     print(f"\nhypervisor steal during the run: {steal} %")
     return result
+
+
+@pytest.fixture(scope="module")
+def run():
+    return _in_namespace()
 
 
 def _quick(stop, what, steal):
@@ -179,3 +191,50 @@ def test_sigint_ends_everything_with_exit_code_0_and_leaves_nothing(run):
     _quick(lp["bridge_sigint"], "bridge", run["steal"])
     assert lp["device_sigint"][0] == 0
     assert run["leftovers"] == []
+
+
+# ------------------------------------------------------------------ the whole stack
+STACK_SECONDS = 5.0            # of experiment: the run costs ~40-60 s here (start-up of six processes)
+STACK_RMS_TOLERANCE = 0.2      # realtime on this VM, as test_stack.py's realtime test
+
+
+def test_the_whole_stack_against_the_emulated_daq_over_udp_multicast(tmp_path):
+    """``hw_bridge.device_main`` and ``stack_bringup.bringup --backend hardware --enable``
+    (bridge, forward kinematics, trajectory, controller: computed torque, realtime) on one
+    multicast group, in a namespace of their own (issue 12): the loop closes, the DAQ saw
+    no plant failure and no second DAQ, the bridge no second commander, the robot tracks
+    like the in-process simulation with one sample of delay, and every process ends."""
+    run = _in_namespace("stack", "--duration", str(STACK_SECONDS), "--out", str(tmp_path / "stack"))
+    st = run["stack"]
+    m, dc = st["metrics"], st["device_counters"]
+    assert isinstance(m, dict), (m, st["bringup_tail"], st["device_trouble"])
+    print(json.dumps({k: st[k] for k in ("command", "bringup_exit", "bringup_s", "device_sigint", "device_counters",
+                                         "device_trouble", "inprocess")}, indent=1))
+    print(json.dumps({k: v for k, v in m.items() if k != "logs"}, indent=1))
+    print(f"applied_percent {m['applied_percent']}, missing_percent {m['missing_percent']}, RMS "
+          f"{m['rms_error_mm']} mm (in-process, one sample of delay: {st['inprocess']['rms_error_mm']} mm)")
+    assert st["device_serving"] and st["device_alive_at_end"]
+    # the DAQ's own figures: the plant never failed, no second DAQ, its watchdog never tripped
+    assert dc.get("plant_failures") == 0 and dc.get("state") != "fault", (dc, st["device_trouble"])
+    assert dc["foreign_daq_frames"] == 0 and dc["watchdog_trips"] == 0 and dc["internal_errors"] == 0, dc
+    assert dc["syncs"] > 1000 * STACK_SECONDS and dc["command_sets"] > 500 * STACK_SECONDS, dc
+    # the bridge: no second commander, no fault
+    b = m["bridge"]
+    assert b["can_foreign_commander"] == "0" and b["unknown_frames"] == "0" and b["faults"] == "0", (b, m["error"])
+    # every process ended, with exit code 0
+    assert set(m["exit_codes"].values()) == {0}, m["exit_codes"]
+    assert st["device_sigint"][0] == 0, st["device_sigint"]
+    assert st["leftovers"] == [] and run["leftovers"] == [], (st["leftovers"], run["leftovers"])
+    if m["trajectory"]["pauses"]:
+        # the bridge timed out meanwhile (a process of the stack stalled on this shared VM): the
+        # path paused and rejoined, so the record is not the experiment's and the report says so
+        assert st["bringup_exit"] == 1 and not m["ok"] and "the loop opened" in m["error"], m["error"]
+        assert m["max_error_mm"] < 3.0
+        return
+    assert st["bringup_exit"] == 0 and m["ok"] is True and m["error"] is None, (m["error"], m["logs"])
+    assert m["applied_percent"] >= 50 and m["missing_percent"] <= 50
+    ref = st["inprocess"]["rms_error_mm"]
+    if m["rms_error_mm"] != pytest.approx(ref, rel=STACK_RMS_TOLERANCE) and run["steal"] >= STEAL_LIMIT_PERCENT:
+        pytest.skip(f"RMS {m['rms_error_mm']:.4f} mm against {ref:.4f} mm, with hypervisor steal {run['steal']} % "
+                    f"during the run (>= {STEAL_LIMIT_PERCENT} %): realtime figures cannot be judged now")
+    assert m["rms_error_mm"] == pytest.approx(ref, rel=STACK_RMS_TOLERANCE)
