@@ -450,6 +450,8 @@ def scenario_stack(duration, out):
     bu = None
     try:
         result["device_serving"] = dev.wait_line("serving fivebar", 120)
+        if not result["device_serving"]:
+            return result
         argv = [sys.executable, "-m", "stack_bringup.bringup", "--robot", "fivebar", "--controller",
                 "computed_torque", "--mode", "realtime", "--backend", "hardware",
                 "--param", "bridge:can.interface:=udp_multicast", "--param", f"bridge:can.channel:={GROUP_LOOP}",

@@ -206,6 +206,7 @@ def test_the_whole_stack_against_the_emulated_daq_over_udp_multicast(tmp_path):
     like the in-process simulation with one sample of delay, and every process ends."""
     run = _in_namespace("stack", "--duration", str(STACK_SECONDS), "--out", str(tmp_path / "stack"))
     st = run["stack"]
+    assert st["device_serving"], st
     m, dc = st["metrics"], st["device_counters"]
     assert isinstance(m, dict), (m, st["bringup_tail"], st["device_trouble"])
     print(json.dumps({k: st[k] for k in ("command", "bringup_exit", "bringup_s", "device_sigint", "device_counters",
@@ -213,7 +214,7 @@ def test_the_whole_stack_against_the_emulated_daq_over_udp_multicast(tmp_path):
     print(json.dumps({k: v for k, v in m.items() if k != "logs"}, indent=1))
     print(f"applied_percent {m['applied_percent']}, missing_percent {m['missing_percent']}, RMS "
           f"{m['rms_error_mm']} mm (in-process, one sample of delay: {st['inprocess']['rms_error_mm']} mm)")
-    assert st["device_serving"] and st["device_alive_at_end"]
+    assert st["device_alive_at_end"]
     # the DAQ's own figures: the plant never failed, no second DAQ, its watchdog never tripped
     assert dc.get("plant_failures") == 0 and dc.get("state") != "fault", (dc, st["device_trouble"])
     assert dc["foreign_daq_frames"] == 0 and dc["watchdog_trips"] == 0 and dc["internal_errors"] == 0, dc
@@ -225,7 +226,7 @@ def test_the_whole_stack_against_the_emulated_daq_over_udp_multicast(tmp_path):
     assert set(m["exit_codes"].values()) == {0}, m["exit_codes"]
     assert st["device_sigint"][0] == 0, st["device_sigint"]
     assert st["leftovers"] == [] and run["leftovers"] == [], (st["leftovers"], run["leftovers"])
-    if m["trajectory"]["pauses"]:
+    if (m["trajectory"] or {}).get("pauses"):
         # the bridge timed out meanwhile (a process of the stack stalled on this shared VM): the
         # path paused and rejoined, so the record is not the experiment's and the report says so
         assert st["bringup_exit"] == 1 and not m["ok"] and "the loop opened" in m["error"], m["error"]
