@@ -439,6 +439,8 @@ def namespace_processes():
 STACK_BRIDGE = ("state", "faults", "fault_causes", "can_foreign_commander", "unknown_frames", "malformed_frames",
                 "feedback_missing", "feedback_late", "timeouts", "missed_deadlines", "skipped_samples",
                 "device_state", "device_watchdog_trips", "protection_trips", "can_own_echoes", "scheduling")
+#: the stack run's record may lack this share of the samples (the bringup's --max-missing-percent)
+MAX_MISSING_PERCENT = 90
 #: log lines of the DAQ that name a check it failed
 DAQ_TROUBLE = ("plant stopped", "left its limits", "second DAQ", "watchdog:", "internal error", "ERROR", "WARNING")
 
@@ -457,16 +459,21 @@ def scenario_stack(duration, out):
                 "--param", "bridge:can.interface:=udp_multicast", "--param", f"bridge:can.channel:={GROUP_LOOP}",
                 "--enable", "--duration", str(duration), "--out", out, "--no-plots",
                 # judged by the test from the figures (printed), not by the bringup's 99 % / 1 %:
-                # realtime on this shared VM loses some samples
-                "--min-applied-percent", "50", "--max-missing-percent", "50"]
+                # realtime on this shared VM loses samples, and the bringup's recorder most of all
+                # (with two SCHED_FIFO processes, the bridge and the DAQ, it got 9-11 % of a CPU
+                # and recorded 100-220 of the 1000 samples per second)
+                "--min-applied-percent", "50", "--max-missing-percent", str(MAX_MISSING_PERCENT)]
         result["command"] = " ".join(argv[1:])
-        t0 = time.monotonic()
+        t0, cpu0 = time.monotonic(), dev.cpu_seconds()
         bu = Child("bringup", argv)
         try:
             result["bringup_exit"] = bu.proc.wait(300)
         except subprocess.TimeoutExpired:
             result["bringup_exit"] = bu.stop(signal.SIGINT, 30)[0]
         result["bringup_s"] = round(time.monotonic() - t0, 1)
+        # the DAQ's share of a CPU while the bringup ran (start-up included: it serves SYNC from
+        # the bridge's start on)
+        result["device_cpu_percent"] = round(100 * (dev.cpu_seconds() - cpu0) / (time.monotonic() - t0), 1)
         result["device_alive_at_end"] = dev.proc.poll() is None
         result["device_sigint"] = dev.stop()
     finally:
@@ -493,6 +500,8 @@ def scenario_stack(duration, out):
         "missing_samples": m["missing_samples"], "applied_percent": ctl["applied_percent"],
         "missing_percent": ctl["missing_percent"], "enable": ctl["enable"],
         "exit_codes": ros["exit_codes"], "trajectory": ros["trajectory"],
+        "cpu_percent_running": ros["cpu_percent_running"], "samples_per_second": ros["samples_per_second"],
+        "missing_runs": ctl.get("missing_runs"),
         "bridge": {k: bridge.get(k) for k in STACK_BRIDGE},
         "logs": {n: t[-1500:] for n, t in doc.get("logs", {}).items()}}
     # the figure to compare with, computed once every process has ended (this VM has 2 cores)

@@ -333,7 +333,11 @@ def run_stack(robot: str, controller: str, mode: str, duration: float, out: str,
                 outcome.fail(f"the bridge applied no command for {now - recorder.state_since:.1f} s ({s.reason})")
                 break
             if s is not None and s.state == "disabled" and recorder.accept_from_ns is None:
-                if enable and not enabled and recorder.enable_client.service_is_ready():
+                # enable once the controller publishes effort_command: an enabled DAQ's watchdog
+                # is armed, and the controller's start-up (its publisher's discovery) stalled the
+                # bridge beyond it (test/netns_hardware_run.py stack: 334 ms, twice)
+                if enable and not enabled and recorder.enable_client.service_is_ready() \
+                        and recorder.count_publishers(recorder.resolve_topic_name("effort_command")) > 0:
                     enabled = True
                     call_enable()
                 elif not enable and not noticed and now - recorder.state_since > DISABLED_NOTICE_S:
