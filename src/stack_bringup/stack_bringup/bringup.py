@@ -34,7 +34,8 @@ SIGINT/SIGTERM to the bringup stops the stack the same way, writes the report
 (``error``: "interrupted (SIGINT)") and exits 130 (143 for SIGTERM).  A bridge that
 starts disabled (the hardware backend, or ``auto_enable:=false``) waits for its
 ``enable`` service: the bringup says so after ``DISABLED_NOTICE_S`` and keeps waiting
-(up to ``--timeout``); ``--enable`` calls the service itself once the bridge is up.
+(up to ``--timeout``); ``--enable`` calls the service itself once the bridge is up and
+the controller publishes ``effort_command`` (the DAQ's watchdog is armed from the enable on).
 The experiment starts at the enable: commands computed before it were not applied
 and are not part of the record.  Exit code 2: a bad argument.
 
@@ -509,7 +510,8 @@ def main(argv=None, default_robot: str = "fivebar") -> int:
     ap.add_argument("--param", action="append", metavar="NODE:NAME:=VALUE",
                     help="extra node parameter, e.g. bridge:can.channel:=can0 (repeatable)")
     ap.add_argument("--enable", action="store_true",
-                    help="call the bridge's enable service once it is up (the hardware backend starts disabled)")
+                    help="call the bridge's enable service once it is up and the controller publishes (the "
+                         "hardware backend starts disabled)")
     ap.add_argument("--timeout", type=float, default=None, help="seconds for the whole run, waiting for an "
                     "enable included (default 120 + 1.5 x the duration, 8 x in lockstep)")
     ap.add_argument("--min-applied-percent", type=float, default=MIN_APPLIED_PERCENT,
