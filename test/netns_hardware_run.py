@@ -459,9 +459,10 @@ def scenario_stack(duration, out):
                 "--param", "bridge:can.interface:=udp_multicast", "--param", f"bridge:can.channel:={GROUP_LOOP}",
                 "--enable", "--duration", str(duration), "--out", out, "--no-plots",
                 # judged by the test from the figures (printed), not by the bringup's 99 % / 1 %:
-                # realtime on this shared VM loses samples, and the bringup's recorder most of all
-                # (with two SCHED_FIFO processes, the bridge and the DAQ, it got 9-11 % of a CPU
-                # and recorded 100-220 of the 1000 samples per second)
+                # realtime on this shared VM loses samples, and the bringup's recorder most of all:
+                # the one process at normal priority (the bridge and the DAQ run at SCHED_FIFO 50,
+                # the other nodes at 40), it got 9-11 % of a CPU and recorded 100-220 of the 1000
+                # samples per second
                 "--min-applied-percent", "50", "--max-missing-percent", str(MAX_MISSING_PERCENT)]
         result["command"] = " ".join(argv[1:])
         t0, cpu0 = time.monotonic(), dev.cpu_seconds()

@@ -335,8 +335,8 @@ def run_stack(robot: str, controller: str, mode: str, duration: float, out: str,
                 break
             if s is not None and s.state == "disabled" and recorder.accept_from_ns is None:
                 # enable once the controller publishes effort_command: an enabled DAQ's watchdog
-                # is armed, and the controller's start-up (its publisher's discovery) stalled the
-                # bridge beyond it (test/netns_hardware_run.py stack: 334 ms, twice)
+                # is armed, and twice the bridge stalled beyond it (334 ms) as the controller's
+                # publisher was discovered (test/netns_hardware_run.py stack; docs/PROTOCOL.md)
                 if enable and not enabled and recorder.enable_client.service_is_ready() \
                         and recorder.count_publishers(recorder.resolve_topic_name("effort_command")) > 0:
                     enabled = True
