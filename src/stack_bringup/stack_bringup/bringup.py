@@ -34,7 +34,8 @@ SIGINT/SIGTERM to the bringup stops the stack the same way, writes the report
 (``error``: "interrupted (SIGINT)") and exits 130 (143 for SIGTERM).  A bridge that
 starts disabled (the hardware backend, or ``auto_enable:=false``) waits for its
 ``enable`` service: the bringup says so after ``DISABLED_NOTICE_S`` and keeps waiting
-(up to ``--timeout``); ``--enable`` calls the service itself once the bridge is up.
+(up to ``--timeout``); ``--enable`` calls the service itself once the bridge is up and
+the controller publishes ``effort_command`` (the DAQ's watchdog is armed from the enable on).
 The experiment starts at the enable: commands computed before it were not applied
 and are not part of the record.  Exit code 2: a bad argument.
 
@@ -344,7 +345,11 @@ def run_stack(robot: str, controller: str, mode: str, duration: float, out: str,
                 outcome.fail(f"the bridge applied no command for {now - recorder.state_since:.1f} s ({s.reason})")
                 break
             if s is not None and s.state == "disabled" and recorder.accept_from_ns is None:
-                if enable and not enabled and recorder.enable_client.service_is_ready():
+                # enable once the controller publishes effort_command: an enabled DAQ's watchdog
+                # is armed, and twice the bridge stalled beyond it (334 ms) as the controller's
+                # publisher was discovered (test/netns_hardware_run.py stack; docs/PROTOCOL.md)
+                if enable and not enabled and recorder.enable_client.service_is_ready() \
+                        and recorder.count_publishers(recorder.resolve_topic_name("effort_command")) > 0:
                     enabled = True
                     call_enable()
                 elif not enable and not noticed and now - recorder.state_since > DISABLED_NOTICE_S \
@@ -522,7 +527,8 @@ def main(argv=None, default_robot: str = "fivebar") -> int:
     ap.add_argument("--param", action="append", metavar="NODE:NAME:=VALUE",
                     help="extra node parameter, e.g. bridge:can.channel:=can0 (repeatable)")
     ap.add_argument("--enable", action="store_true",
-                    help="call the bridge's enable service once it is up (the hardware backend starts disabled)")
+                    help="call the bridge's enable service once it is up and the controller publishes (the "
+                         "hardware backend starts disabled)")
     ap.add_argument("--timeout", type=float, default=None, help="seconds for the whole run, waiting for an "
                     "enable included (default 120 + 1.5 x the duration, 8 x in lockstep)")
     ap.add_argument("--min-applied-percent", type=float, default=MIN_APPLIED_PERCENT,
