@@ -5,8 +5,8 @@
 ends, so a reference that switches from holding the measured pose to the rejoin and
 from the rejoin back to the path has no jump in any of the three.
 :meth:`Rejoin.plan` picks ``T``: at least ``min_time``, lengthened until the largest
-speed of the move is within ``max_speed`` (or 1.25 times the speed of the path at the
-end, where the path itself is faster).
+speed of the move is within ``max_speed`` (or 1.25 times the faster of the robot's speed
+at the start and the path's at the end, where those are faster).
 """
 from __future__ import annotations
 
@@ -57,7 +57,11 @@ class Rejoin:
              max_time: float = 60.0) -> "Rejoin":
         """From ``start`` to ``end`` ([p, v, a] each, 3n); see the module docstring."""
         n = start.shape[0] // 3
-        limit = max(max_speed, 1.25 * float(np.abs(end[n:2 * n]).max()))
+        # the move cannot be slower than its ends: a robot measured moving faster than
+        # max_speed (the coast of a timeout) got T = max_time, whose quintic carried it on
+        # at that speed for seconds, to a singularity (a 10-minute soak, 2026-12-16)
+        limit = max(max_speed, 1.25 * float(np.abs(end[n:2 * n]).max()),
+                    1.25 * float(np.abs(start[n:2 * n]).max()))
         T = float(min_time)
         while True:
             move = cls(start[:n], start[n:2 * n], start[2 * n:], end[:n], end[n:2 * n], end[2 * n:], T)

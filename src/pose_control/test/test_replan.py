@@ -33,3 +33,18 @@ def test_plan_lengthens_the_move_to_keep_its_speed():
 def test_a_bad_duration_is_refused():
     with pytest.raises(ValueError, match="rejoin duration must be > 0"):
         Rejoin(np.zeros(1), np.zeros(1), np.zeros(1), np.ones(1), np.zeros(1), np.zeros(1), 0.0)
+
+
+def test_a_robot_already_moving_fast_is_brought_back_in_the_shortest_time_not_carried_away():
+    """Measured at 0.5 /s (a coast after a timeout) against max_speed 0.05: the move cannot
+    be slower than its start, so it takes the shortest time, and the robot never strays
+    further than its start speed carries it in that time (with T = 60 s the quintic carried
+    it on for seconds: a soak ended at a singularity)."""
+    start = np.array([0.0, 0.0, 0.5, -0.3, 0.0, 0.0])          # p (2), v (2), a (2)
+    end = np.array([1e-3, 0.0, 0.0, 0.0, 0.0, 0.0])
+    r = Rejoin.plan(start, end, 0.5, 0.05)
+    assert r.T < 5.0, r.T
+    ts = np.linspace(0.0, r.T, 400)
+    pos = np.array([r.sample_flat(t)[:2] for t in ts])
+    assert np.abs(pos).max() <= 1e-3 + 0.5 * r.T
+    assert r.peak_speed() <= 1.25 * 0.5 + 1e-9

@@ -108,6 +108,9 @@ def _cpu_seconds(pid: int) -> float | None:
         return None
 
 
+#: --enable: this long after the readers of joint_states and the controller's publisher
+#: are in the ROS graph (s)
+ENABLE_SETTLE_S = 1.0
 #: what the nodes started before the bridge publish and the recording takes: the bridge
 #: starts once this process sees a publisher of each (volatile streams give a late
 #: subscriber nothing of what was sent before it matched)
@@ -269,7 +272,8 @@ def run_stack(robot: str, controller: str, mode: str, duration: float, out: str,
     params.setdefault("bridge", []).insert(0, f"backend:={backend}")
     # the realtime auto-enable waits for the readers of joint_states (trajectory, forward
     # kinematics, and the recording): their DDS matching stalls the bridge for 0.33 s
-    params["bridge"].insert(1, f"auto_enable_readers:={2 + (1 if record else 0)}")
+    readers = 2 + (1 if record else 0)
+    params["bridge"].insert(1, f"auto_enable_readers:={readers}")
     params.setdefault("trajectory", []).insert(0, f"trajectory.duration:={float(duration)}")
     stack = Stack(robot, mode, params, env, out)
     enable_cmd = f"ros2 service call /{robot}/enable std_srvs/srv/Trigger"
@@ -320,6 +324,7 @@ def run_stack(robot: str, controller: str, mode: str, duration: float, out: str,
     def monitor():
         """Ends the run (in a worker thread: the executor must spin in the main thread)."""
         marked = noticed = enabled = False
+        ready_since = None
         while not finished.done():
             if recorder.done.wait(0.1):
                 break
@@ -348,8 +353,13 @@ def run_stack(robot: str, controller: str, mode: str, duration: float, out: str,
                 # enable once the controller publishes effort_command: an enabled DAQ's watchdog
                 # is armed, and twice the bridge stalled beyond it (334 ms) as the controller's
                 # publisher was discovered (test/netns_hardware_run.py stack; docs/PROTOCOL.md)
-                if enable and not enabled and recorder.enable_client.service_is_ready() \
-                        and recorder.count_publishers(recorder.resolve_topic_name("effort_command")) > 0:
+                # ... and once the readers of joint_states are in the graph, 1 s more: their
+                # matching with the bridge froze it for 0.33 s (docs/PERFORMANCE.md)
+                ready = (recorder.enable_client.service_is_ready()
+                         and recorder.count_publishers(recorder.resolve_topic_name("effort_command")) > 0
+                         and recorder.count_subscribers(recorder.resolve_topic_name("joint_states")) >= readers)
+                ready_since = (ready_since or now) if ready else None
+                if enable and not enabled and ready and now - ready_since >= ENABLE_SETTLE_S:
                     enabled = True
                     call_enable()
                 elif not enable and not noticed and now - recorder.state_since > DISABLED_NOTICE_S \
