@@ -136,3 +136,23 @@ def test_cli_rejects_bad_arguments(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "robot_models.simulate", "--robot", "nosuch", "--out",
                            str(tmp_path)], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2 and "unknown robot 'nosuch'" in proc.stderr
+
+
+def test_the_adaptive_law_keeps_the_fivebar_for_five_minutes_with_hardware_effects():
+    """Quantisation, the velocity filter and one sample of delay make an unbounded estimate
+    drift (1x to 4.5x nominal in 100 s, then 8-27 mm errors and saturated efforts: a
+    realtime soak ended at the bridge's protection); the description projects it onto
+    [0, 3 x nominal], and five minutes stay within 1.1 mm with the estimate in that box."""
+    import numpy as np
+
+    from robot_models.description import load_description
+    from robot_models.simulate import simulate_one
+
+    desc = load_description("fivebar")
+    rec, m = simulate_one(desc, "adaptive", 300.0, True, 1)
+    err = np.linalg.norm(rec.chi_d - rec.chi, axis=1) * 1e3
+    assert err.max() < 1.1, err.max()
+    assert err[-60000:].max() < 1.0                      # the last minute as good as the first
+    th = np.asarray(rec.internal["theta_hat"])
+    box = np.asarray(desc.gains["adaptive"]["theta_max"])
+    assert np.all(th >= 0.0) and np.all(th <= box + 1e-12)

@@ -104,4 +104,9 @@ controllers:                # pose-space gains; Table 4.3 unless marked
     lambda: [70, 70]
     kd: [5, 5]
     gamma: [5.0e-4, 5.0e-4, 5.0e-4, 5.0e-4, 5.0e-4, 5.0e-4, 2.0e-2, 2.0e-2, 5.0e-3, 5.0e-3]  # 1e-4 A
+    # the estimate is projected onto [0, 3 x nominal]: unbounded, it drifted in realtime-like
+    # runs (quantisation, one sample of delay) from 1x to 4.5x in 100 s and then diverged
+    # (error 8-27 mm, saturated efforts, 6.5 rad/s); with the box a 600 s run keeps < 0.8 mm
+    # and the experiment's figures are unchanged (docs/MODEL.md, "Long runs of the adaptive law")
+    theta_max: [0.011314, 0.0087400, 0.0012491, 0.00075651, 0.0022438, 0.0014882, 0.0303, 0.013554, 0.08439, 0.0909]
     coulomb_smoothing: 0.0   # sign() as in the thesis
