@@ -65,6 +65,24 @@ def thread_scheduling(pid):
     return out
 
 
+
+def spin_in_thread(node, ctx):
+    """Spin ``node`` in a daemon thread until the returned future is done: (future, thread)."""
+    import rclpy
+    from rclpy.experimental import EventsExecutor
+
+    ex = EventsExecutor(context=ctx)
+    ex.add_node(node)
+    done = rclpy.task.Future()
+
+    def spin():
+        while not done.done():
+            ex.spin_until_future_complete(done, timeout_sec=0.05)
+
+    th = threading.Thread(target=spin, daemon=True)
+    th.start()
+    return done, th
+
 def stop(proc, sig=signal.SIGINT, timeout=30.0):
     if proc.poll() is None:
         proc.send_signal(sig)
@@ -83,7 +101,6 @@ def test_bridge_process_publishes_at_1khz_and_exits_0_on_sigint():
     rclpy = pytest.importorskip("rclpy")
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
     from diagnostic_msgs.msg import DiagnosticArray
-    from rclpy.experimental import EventsExecutor
     from sensor_msgs.msg import JointState
 
     proc = subprocess.Popen([sys.executable, "-m", "hw_bridge.bridge_node", "--ros-args",
@@ -106,16 +123,7 @@ def test_bridge_process_publishes_at_1khz_and_exits_0_on_sigint():
         node.create_subscription(DiagnosticArray, "/diagnostics",
                                  lambda m: diag.extend({kv.key: kv.value for kv in st.values}
                                                        for st in m.status if "proc_test" in st.name), 10)
-        ex = EventsExecutor(context=ctx)
-        ex.add_node(node)
-        done = rclpy.task.Future()
-
-        def spin():
-            while not done.done():
-                ex.spin_until_future_complete(done, timeout_sec=0.05)
-
-        th = threading.Thread(target=spin, daemon=True)
-        th.start()
+        done, th = spin_in_thread(node, ctx)
         t0 = time.monotonic()
         while not stamps and time.monotonic() - t0 < 150 and proc.poll() is None:
             time.sleep(0.05)
@@ -474,7 +482,6 @@ def test_realtime_auto_enable_waits_for_the_readers_of_joint_states():
     for 0.33 s, and must happen while the DAQ is disabled); then it enables by itself."""
     rclpy = pytest.importorskip("rclpy")
     from diagnostic_msgs.msg import DiagnosticStatus
-    from rclpy.experimental import EventsExecutor
     from sensor_msgs.msg import JointState
 
     from ros_plumbing import bridge_state
@@ -492,16 +499,7 @@ def test_realtime_auto_enable_waits_for_the_readers_of_joint_states():
         node.create_subscription(DiagnosticStatus, "/hold_test/bridge_state",
                                  lambda m: states.append((time.monotonic(), bridge_state.decode(m)[0])),
                                  bridge_state.qos())
-        ex = EventsExecutor(context=ctx)
-        ex.add_node(node)
-        done = rclpy.task.Future()
-
-        def spin():
-            while not done.done():
-                ex.spin_until_future_complete(done, timeout_sec=0.05)
-
-        th = threading.Thread(target=spin, daemon=True)
-        th.start()
+        done, th = spin_in_thread(node, ctx)
         t0 = time.monotonic()
         while not any(s and "auto_enable waits" in s.reason for _, s in states) and time.monotonic() - t0 < 150:
             time.sleep(0.05)
