@@ -108,6 +108,11 @@ def _cpu_seconds(pid: int) -> float | None:
         return None
 
 
+#: --enable: a refusal for one of these (transient) reasons is tried again, every 0.5 s, up
+#: to ENABLE_TRIES calls in all (a stall of the bridge leaves its protection without a fresh
+#: sample for a moment: "no recent feedback"); any other refusal fails the run at once
+ENABLE_RETRY_WHEN = ("no recent feedback from the DAQ",)
+ENABLE_TRIES = 6
 #: --enable: this long after the readers of joint_states and the controller's publisher
 #: are in the ROS graph (s)
 ENABLE_SETTLE_S = 1.0
@@ -310,16 +315,26 @@ def run_stack(robot: str, controller: str, mode: str, duration: float, out: str,
         notes["enable"] = "called by the bringup (--enable)"
         _say(f"calling /{robot}/enable (--enable)")
         from std_srvs.srv import Trigger
-        fut = recorder.enable_client.call_async(Trigger.Request())
-        t_call = time.monotonic()
-        while not fut.done() and time.monotonic() - t_call < 10.0 and not finished.done():
-            time.sleep(0.05)
-        if not fut.done():
-            outcome.fail(f"the enable service of /{robot} did not answer within 10 s")
-        elif not fut.result().success:
-            outcome.fail(f"enable failed: {fut.result().message}")
-        else:
-            notes["enable"] += f": {fut.result().message}"
+        refused = []
+        for _ in range(ENABLE_TRIES):
+            fut = recorder.enable_client.call_async(Trigger.Request())
+            t_call = time.monotonic()
+            while not fut.done() and time.monotonic() - t_call < 10.0 and not finished.done():
+                time.sleep(0.05)
+            if not fut.done():
+                outcome.fail(f"the enable service of /{robot} did not answer within 10 s")
+                return
+            msg = fut.result().message
+            if fut.result().success:
+                notes["enable"] += (f": {msg}" + (f" (after {len(refused)} refusal(s): {refused[-1]})"
+                                                  if refused else ""))
+                return
+            refused.append(msg)
+            # only a refusal that a moment cures is tried again, as an operator would
+            if not any(why in msg for why in ENABLE_RETRY_WHEN) or finished.done():
+                break
+            time.sleep(0.5)
+        outcome.fail(f"enable failed: {refused[-1]}" + (f" ({len(refused)} tries)" if len(refused) > 1 else ""))
 
     def monitor():
         """Ends the run (in a worker thread: the executor must spin in the main thread)."""
