@@ -322,6 +322,12 @@ def run_stack(robot: str, controller: str, mode: str, duration: float, out: str,
             while not fut.done() and time.monotonic() - t_call < 10.0 and not finished.done():
                 time.sleep(0.05)
             if not fut.done():
+                # the bridge's state is the authority: an answer lost on the way (seen once
+                # with the bridge enabled, rclpy's EventsExecutor) is not a failed enable
+                st = recorder.state
+                if st is not None and st.state == "enabled" and st.epoch > 0:
+                    notes["enable"] += f": no answer within 10 s, bridge_state says {st.state}: {st.reason}"
+                    return
                 outcome.fail(f"the enable service of /{robot} did not answer within 10 s")
                 return
             msg = fut.result().message
