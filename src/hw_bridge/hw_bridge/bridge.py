@@ -568,6 +568,8 @@ class BridgeCore:
             return "the CAN interface reports its error state"
         if not self.device_seen.is_set():
             return f"the DAQ has not answered on {self.transport.name} since start-up"
+        if self._consecutive_missing >= self.cfg.feedback_loss_limit:
+            return f"no feedback from the DAQ for the last {self._consecutive_missing} samples"
         if self._guard is not None:
             if self._violation_k is None or self._k - self._violation_k > GUARD_FRESH_SAMPLES:
                 if need_sample or self._violation_k is not None:
@@ -1017,7 +1019,10 @@ class BridgeCore:
         del self._inflight[j]
         self.c["feedback_missing"] += 1
         self._consecutive_missing += 1
-        if self._consecutive_missing >= self.cfg.feedback_loss_limit and self.state != FAULT:
+        # a fault only while the output may be driven: disabled or e-stopped the output is zero
+        # already, and enable is refused until feedback is back (_enable_blocked); a start-up
+        # freeze of the process (DDS matching, 0.33 s) no longer ends a run before its enable
+        if (self._consecutive_missing >= self.cfg.feedback_loss_limit and self.state in (ENABLED, TIMEOUT)):
             self._fault(f"no feedback from the DAQ for {self._consecutive_missing} samples")
 
     def _decode_sample(self, k: int, got, applied_codes: list) -> Sample:

@@ -405,3 +405,23 @@ def test_monotonic_offset_maps_a_stamp_to_its_deadline_on_the_loop_clock(make_pa
     # and the deadline was in the past when the sample was published, by less than the run
     assert 0 < time.monotonic_ns() - (got[-1].stamp_ns - off) < 60e9
     core.stop()
+
+
+def test_lost_feedback_while_disabled_is_counted_and_refuses_enable_without_a_fault(rt):
+    """Disabled, the output is zero already: feedback lost for more than the limit (a start-up
+    freeze of the bridge's process, a DAQ restarting) is counted, not a fault, and enable is
+    refused with the reason until feedback is back; then it enables."""
+    core, dev, sniffer, clock, step = rt(feedback_loss_limit=3, feedback_timeout=0.02, auto_enable=False)
+    step(2)
+    answer = dev._handlers[P.SYNC.frame_id]
+    dev._handlers[P.SYNC.frame_id] = lambda codec, data, now: None      # the DAQ stops answering
+    step(6)
+    snap = core.snapshot()
+    assert snap["state"] == "disabled" and snap["counters"]["faults"] == 0
+    assert snap["counters"]["feedback_missing"] >= 3
+    ok, why = core.enable()
+    assert not ok and "no feedback from the DAQ for the last" in why, why
+    dev._handlers[P.SYNC.frame_id] = answer                             # it answers again
+    step(3)
+    ok, why = core.enable()
+    assert ok, why
