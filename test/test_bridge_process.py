@@ -478,7 +478,7 @@ def test_a_second_controller_process_faults_the_bridge_and_blocks_enable():
 @pytest.mark.timeout(180)
 def test_realtime_auto_enable_waits_for_the_readers_of_joint_states():
     """With ``auto_enable_readers:=1`` the sim bridge stays disabled, saying why, until a
-    reader of joint_states matched (the DDS matching of a reader froze the bridge process
+    publisher of effort_command and a reader of joint_states matched (the DDS matching of a reader froze the bridge process
     for 0.33 s, and must happen while the DAQ is disabled); then it enables by itself."""
     rclpy = pytest.importorskip("rclpy")
     from diagnostic_msgs.msg import DiagnosticStatus
@@ -505,6 +505,10 @@ def test_realtime_auto_enable_waits_for_the_readers_of_joint_states():
             time.sleep(0.05)
         assert any(s and "auto_enable waits" in s.reason for _, s in states), "".join(out_lines[-20:])
         time.sleep(2.0)                            # no reader: it keeps waiting
+        assert states[-1][1].state == "disabled" and "effort_command" in states[-1][1].reason
+        from std_msgs.msg import Float64MultiArray
+        node.create_publisher(Float64MultiArray, "/hold_test/effort_command", 10)   # a controller
+        time.sleep(2.0)                            # a controller but no reader: it keeps waiting
         assert states[-1][1].state == "disabled" and "readers of joint_states" in states[-1][1].reason
         t_reader = time.monotonic()
         node.create_subscription(JointState, "/hold_test/joint_states", lambda m: None, 10)

@@ -549,8 +549,16 @@ class BridgeNode(Node):
             return
         now = time.monotonic()
         count = self._js_pub.get_subscription_count()
-        if count != st["count"]:
-            st["count"], st["since"] = count, now
+        commanders = self._sub.get_publisher_count()
+        if (count, commanders) != (st["count"], st.get("commanders")):
+            st["count"], st["commanders"], st["since"] = count, commanders, now
+        if commanders == 0:
+            # no controller yet: its publisher's matching froze the bridge too (a controller
+            # started last, the bridge enabled: the DAQ's watchdog tripped), and enabling
+            # without one only times out; wait for it, however long
+            self.core.hold_auto_enable("no publisher of effort_command yet (the controller)")
+            return
+        self.core.hold_auto_enable("the readers of joint_states are still matching (DDS discovery)")
         want = self._readers_expected
         settled = (count >= want and now - st["since"] >= 0.3) if want else (count > 0 and now - st["since"] >= MATCH_SETTLE_S)
         if settled or now - st["t0"] >= AUTO_ENABLE_MAX_WAIT:
