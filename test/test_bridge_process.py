@@ -444,12 +444,15 @@ def test_a_second_controller_process_faults_the_bridge_and_blocks_enable():
         if not probe.state().accepting:
             assert probe.call(f"{ns}/enable")[0], probe.state()
         second = start_node("pose_control.controller_node", ns, "-p", "robot:=fivebar", "-r", "__node:=controller_b")
-        probe.wait(lambda: probe.state().state == "fault" and "publishers" in probe.state().reason, 150,
+        # the second's matching may freeze the bridge past the DAQ's watchdog first (a fault
+        # already: the interlock is then one more of its causes, the reason stays the first)
+        causes = lambda: probe.values().get("fault_causes", "")                          # noqa: E731
+        probe.wait(lambda: probe.state().state == "fault" and "publishers" in causes(), 150,
                    "a fault on the second publisher")
         fault = probe.state().reason
         # the graph may name the second node a moment after its publisher matched
-        probe.wait(lambda: f"{ns}/controller_b" in probe.state().reason, 10, "the second node named")
-        reason = probe.state().reason
+        probe.wait(lambda: f"{ns}/controller_b" in causes(), 10, "the second node named")
+        reason, cause_text = probe.state().reason, causes()
         probe.wait(lambda: probe.diag[-1][0] == DiagnosticStatus.ERROR and "controller_b" in probe.diag[-1][1], 10,
                    "ERROR in /diagnostics")
         diag_message = probe.diag[-1][1]
@@ -465,9 +468,9 @@ def test_a_second_controller_process_faults_the_bridge_and_blocks_enable():
         codes = [stop(p, signal.SIGINT) for p in (second, first, bridge) if p is not None]
     out = output_of(bridge)
     print(f"\nfault: {fault}\nthen: {reason}\nenable: {refused}; after the second stopped: {enabled}")
-    for text in (reason, diag_message, refused[1]):
+    for text in (cause_text, diag_message, refused[1]):
         assert f"{ns}/controller, {ns}/controller_b" in text, text
-    assert reason.startswith("2 publishers on /two_ctl/effort_command")
+    assert reason.startswith("2 publishers on /two_ctl/effort_command") or "publishers" not in fault, reason
     assert not refused[0] and refused[1].startswith("enable refused: 2 publishers")
     assert enabled[0], enabled
     assert any("ERROR" in line and f"{ns}/controller_b" in line for line in out.splitlines()), out[-3000:]

@@ -532,11 +532,19 @@ class BridgeCore:
                 return
             previous = self._interlocks.get(name)
             self._interlocks[name] = reason
-            if self.state == FAULT and self.reason == previous:
-                self.reason = reason            # the fault is this interlock's: it says what is known now
+            kind = f"interlock {name}"
+            if self.state == FAULT:
+                # already faulted (the DAQ's watchdog, say): the interlock is one more cause,
+                # listed in fault_causes and the diagnostics; an update says what is known now
+                if self.reason == previous:
+                    self.reason = reason
+                if kind in self._fault_causes:
+                    self._fault_causes[kind] = reason
+                else:
+                    self._fault(reason, kind)
             elif self.state in (ENABLED, TIMEOUT):
                 self.c["interlock_faults"] += 1
-                self._fault(reason)
+                self._fault(reason, kind)
 
     def hold_auto_enable(self, why: str) -> None:
         """Keep the start-up auto-enable waiting while ``why`` is not empty (the node holds

@@ -599,6 +599,9 @@ class BridgeNode(Node):
         st.level = (DiagnosticStatus.ERROR if state == FAULT else
                     DiagnosticStatus.WARN if state in (ESTOP, TIMEOUT) else DiagnosticStatus.OK)
         st.message = f"{snap['state']}: {snap['reason']}"
+        also = [c for c in snap["fault_causes"] if c != snap["reason"]]
+        if also:
+            st.message += "; and also: " + "; ".join(also)
         values = diagnostic_values(snap) + [(k, diag.fmt(v)) for k, v in self.ages.summary().items()] + [
                                             ("executor_scheduling", getattr(self, "executor_scheduling", "not set")),
                                             ("effort_command_publishers", "{}: {}".format(*self._cmd_publishers))]

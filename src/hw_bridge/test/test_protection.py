@@ -256,6 +256,18 @@ def test_enable_is_refused_while_braking_and_after_an_interlock(make_pair, fiveb
     core, dev, _, _ = run_lockstep(factory, 400, control, robot="fivebar", link="inline",
                                    guard=guard_for(fivebar), device_kw=SLOW_DAQ)
     assert answers and not answers[0][0] and "braking after" in answers[0][1], answers
+    # faulted already (the protection's trip): an interlock set now is one more cause, named in
+    # fault_causes and by the refused enable, while the reason stays the first cause
+    tripped = core.reason
+    core.set_interlock("effort_command publishers", "2 publishers on /x/effort_command: /x/a, ?")
+    core.set_interlock("effort_command publishers", "2 publishers on /x/effort_command: /x/a, /x/b")
+    snap = core.snapshot()
+    assert core.state_name == "fault" and core.reason == tripped, core.reason
+    assert snap["fault_causes"][-1] == "2 publishers on /x/effort_command: /x/a, /x/b", snap["fault_causes"]
+    assert snap["counters"]["interlock_faults"] == 0 and snap["counters"]["faults"] == 1
+    ok, why = core.enable()
+    assert not ok and "/x/a, /x/b" in why, why
+    core.set_interlock("effort_command publishers", "")
     # at rest again (the brake ended): enable works; an interlock then faults it and blocks enable
     assert core.enable()[0]
     core.set_interlock("effort_command publishers", "2 publishers on /x/effort_command: /x/a, /x/b")
