@@ -54,6 +54,7 @@ import threading
 import time
 import warnings
 
+import numpy as np
 import rclpy
 import rclpy.task
 
@@ -64,8 +65,9 @@ from robot_models.reports import metrics, write_metrics, write_plots, write_summ
 
 from ros_plumbing.node_main import PROCESS_STATS, make_executor
 from .record import Record
-from .recorder import Recorder
-from .rosbag2_mcap import BagWriter
+from .recorder import Recorder, missing_runs
+from .report import analyse
+from .rosbag2_mcap import BagError, BagWriter, read_bag
 
 NODES = {
     # name: python module of the node's main()
@@ -432,6 +434,7 @@ def run_stack(robot: str, controller: str, mode: str, duration: float, out: str,
                 executor.spin_until_future_complete(rclpy.task.Future(), timeout_sec=0.3)  # in flight
                 bag.close({"status": outcome.status, "why": outcome.why})
                 notes["recording"] = bag.summary()
+                notes["recording_path"] = bag.bag.path if bag.bag.closed else None
             executor.shutdown(timeout_sec=1.0)
             recorder.destroy_node()
             if bag is not None:
@@ -443,6 +446,26 @@ def run_stack(robot: str, controller: str, mode: str, duration: float, out: str,
         # restored only once the report is written: a second signal meanwhile changes nothing
         for s, h in previous.items():
             signal.signal(s, h)
+
+
+def _experiment_record(desc, recorder, path):
+    """(RunRecord, missing samples, source, missing runs) of the experiment: from the closed
+    ``run.mcap`` when there is one (so the report is the one ``python -m stack_bringup.report
+    run.mcap`` computes again from the file), else from what the bringup received live
+    (``--no-record``, or a recording that could not be closed)."""
+    live, live_missing = recorder.record(desc.chain)
+    if path is not None:
+        try:
+            a = analyse(read_bag(path))
+        except (BagError, OSError, ValueError) as exc:
+            _say(f"the report is computed from the samples received live: {path} cannot be read ({exc})")
+        else:
+            rec = a["record"]
+            have = ~np.isnan(rec.tau_cmd[:, 0])
+            last = int(np.max(np.nonzero(have)[0], initial=-1))
+            return rec, a["missing"], {"file": os.path.basename(path), "live_missing_samples": live_missing}, \
+                missing_runs(have[:last + 1])
+    return live, live_missing, {"file": None, "live_missing_samples": live_missing}, recorder.gaps()
 
 
 def _report(robot, controller, mode, backend, desc, out, stack, recorder, outcome, codes, wall, stop_s, notes,
@@ -457,7 +480,7 @@ def _report(robot, controller, mode, backend, desc, out, stack, recorder, outcom
     bad = {k: v for k, v in codes.items() if v != 0}
     if bad and outcome.status == "ok":
         problems.append(f"non-zero exit codes {bad}")
-    rec, missing = recorder.record(desc.chain)
+    rec, missing, source, gaps = _experiment_record(desc, recorder, notes.pop("recording_path", None))
     applied = recorder.applied()
     end = recorder.state_at_end
     control = {"bridge_state": None if recorder.state is None else dict(recorder.state.__dict__),
@@ -465,7 +488,8 @@ def _report(robot, controller, mode, backend, desc, out, stack, recorder, outcom
                "state_history": recorder.state_history[:40], "enable": notes["enable"],
                "min_applied_percent": min_applied_percent, "max_missing_percent": max_missing_percent,
                "experiment_samples": recorder.N, "missing_samples": missing,
-               "missing_percent": round(100.0 * missing / recorder.N, 3), "missing_runs": recorder.gaps(),
+               "missing_percent": round(100.0 * missing / recorder.N, 3), "missing_runs": gaps,
+               "record_source": source,
                "before_enable": recorder.before_enable,
                **(applied or {"samples": 0, "commands_applied": 0, "applied_percent": None}),
                "bridge": {k: bridge[k] for k in BRIDGE_FIGURES if k in bridge}}
@@ -527,7 +551,8 @@ def _report(robot, controller, mode, backend, desc, out, stack, recorder, outcom
     applied_note = ("no command applied" if applied is None or applied["applied_percent"] is None else
                     f"a fresh command applied in {applied['applied_percent']:.2f} % of {applied['samples']} periods")
     write_summary(out, robot, {controller: m}, f"{robot}: ROS 2 stack, {controller}, {mode} mode, {backend} backend",
-                  notes=f"{'OK' if ok else 'FAILED: ' + doc_extra['error']}. {recorder.received} samples recorded, "
+                  notes=f"{'OK' if ok else 'FAILED: ' + doc_extra['error']}. {recorder.N - missing} of "
+                        f"{recorder.N} samples in the record ({source['file'] or 'received live'}), "
                         f"{missing} missing; {applied_note}. Process logs: "
                         f"{', '.join(os.path.basename(v) for v in stack.logs.values())}.")
     if plots and recorder.received:

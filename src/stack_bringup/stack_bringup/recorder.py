@@ -34,6 +34,8 @@ from ros_plumbing import bridge_state, trajectory_state
 from ros_plumbing.cdr import parse_float64_multiarray
 from ros_plumbing.messages import STAMP_WORDS
 
+from .report import record_of
+
 
 class Recorder(Node):
     def __init__(self, model, duration: float, reliable: bool, dt: float = 1e-3, namespace: str = ""):
@@ -182,27 +184,8 @@ class Recorder(Node):
         return missing_runs(~np.isnan(self.cstate[: self.last_sample + 1, 0]))
 
     def record(self, chain=None):
-        """(RunRecord, missing samples) of what was received.
-
-        The applied effort is the commanded one through the signal chain's limit, DAC
-        and amplifier arithmetic (what the bridge reports in joint_states.effort too);
-        samples without a command count as zero."""
-        from robot_models.simulation import RunRecord
-        n = self.model.n
-        c = self.cstate
-        missing = int(np.isnan(c[:, 0]).sum())
-        tau_cmd = np.nan_to_num(c[:, 2 * n:3 * n])
-        tau_applied = tau_cmd.copy()
-        if chain is not None:
-            for k in range(self.N):
-                tau_applied[k] = chain.dac_to_effort(chain.command_effort(tau_cmd[k])[0])[0]
-        rec = RunRecord(robot=self.model.name, controller="", hardware_effects=True, dt=self.dt_ns * 1e-9,
-                        t=np.arange(self.N) * self.dt_ns * 1e-9, chi=c[:, 3 * n:4 * n], chi_true=c[:, 3 * n:4 * n],
-                        chi_d=c[:, 4 * n:5 * n], tau_cmd=c[:, 2 * n:3 * n], tau_applied=tau_applied,
-                        q=np.full((self.N, n), np.nan))
-        if self.internal:
-            rec.internal["theta_hat"] = np.array(self.internal)
-        return rec, missing
+        """(RunRecord, missing samples) of what was received (:func:`.report.record_of`)."""
+        return record_of(self.model, self.cstate, self.internal, chain, self.dt_ns)
 
 
 def missing_runs(have) -> dict:

@@ -41,12 +41,8 @@ def run_record(model, stamps, rows, duration: float, chain=None, dt: float = DT,
     of a run, in the order they arrived: ``stamps`` (ns) and ``rows`` (the data after the
     stamp words: e, e_dot, tau, chi, chi_d, then the law's internal state).
 
-    A repeated sample replaces the earlier one.  The applied effort is the commanded one
-    through the signal chain's limit, DAC and amplifier arithmetic (what the bridge reports
-    in joint_states.effort too); samples without a command count as zero.  The law's internal
+    A repeated sample replaces the earlier one (:func:`record_of`).  The law's internal
     state (e.g. the adaptive estimate) is kept every 10th sample."""
-    from robot_models.simulation import RunRecord
-
     n = model.n
     dt_ns = int(round(dt * 1e9))
     N = int(round(duration / dt)) + 1
@@ -63,6 +59,20 @@ def run_record(model, stamps, rows, duration: float, chain=None, dt: float = DT,
         if len(row) > 5 * n and k % 10 == 0:
             internal.append(np.asarray(row[5 * n:]))
         received += 1
+    rec, missing = record_of(model, c, internal, chain, dt_ns)
+    return rec, missing, received
+
+
+def record_of(model, c, internal, chain=None, dt_ns: int = int(round(DT * 1e9))):
+    """(RunRecord, missing samples) of ``c``: one row per sample of the experiment (e,
+    e_dot, tau, chi, chi_d of ``controller_state``; NaN where none was received) and the
+    law's internal state of every 10th sample.  The applied effort is the commanded one
+    through the signal chain's limit, DAC and amplifier arithmetic (what the bridge
+    reports in joint_states.effort too); samples without a command count as zero."""
+    from robot_models.simulation import RunRecord
+
+    n = model.n
+    N = len(c)
     missing = int(np.isnan(c[:, 0]).sum())
     tau_cmd = np.nan_to_num(c[:, 2 * n:3 * n])
     tau_applied = tau_cmd.copy()
@@ -73,9 +83,9 @@ def run_record(model, stamps, rows, duration: float, chain=None, dt: float = DT,
                     t=np.arange(N) * dt_ns * 1e-9, chi=c[:, 3 * n:4 * n], chi_true=c[:, 3 * n:4 * n],
                     chi_d=c[:, 4 * n:5 * n], tau_cmd=c[:, 2 * n:3 * n], tau_applied=tau_applied,
                     q=np.full((N, n), np.nan))
-    if internal:
+    if len(internal):
         rec.internal["theta_hat"] = np.array(internal)
-    return rec, missing, received
+    return rec, missing
 
 
 def _path_start(raw) -> int | None:
