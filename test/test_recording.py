@@ -104,6 +104,7 @@ def test_lockstep_run_is_recorded_completely_and_reported_from_the_file(tmp_path
     out = tmp_path / "run"
     doc = bringup(out, 60, "lockstep", duration)
     assert doc["controllers"]["computed_torque"]["missing_samples"] == 0
+    assert doc["control"]["record_source"] == {"file": "run.mcap", "live_missing_samples": 0}
     path = out / "run.mcap"
     with open(path, "rb") as fh:
         reader = make_reader(fh)

@@ -454,18 +454,20 @@ def _experiment_record(desc, recorder, path):
     run.mcap`` computes again from the file), else from what the bringup received live
     (``--no-record``, or a recording that could not be closed)."""
     live, live_missing = recorder.record(desc.chain)
+    live_source = {"file": None, "live_missing_samples": live_missing}
     if path is not None:
         try:
             a = analyse(read_bag(path))
         except (BagError, OSError, ValueError) as exc:
             _say(f"the report is computed from the samples received live: {path} cannot be read ({exc})")
+            live_source["unreadable"] = f"{os.path.basename(path)}: {exc}"
         else:
             rec = a["record"]
             have = ~np.isnan(rec.tau_cmd[:, 0])
             last = int(np.max(np.nonzero(have)[0], initial=-1))
             return rec, a["missing"], {"file": os.path.basename(path), "live_missing_samples": live_missing}, \
                 missing_runs(have[:last + 1])
-    return live, live_missing, {"file": None, "live_missing_samples": live_missing}, recorder.gaps()
+    return live, live_missing, live_source, recorder.gaps()
 
 
 def _report(robot, controller, mode, backend, desc, out, stack, recorder, outcome, codes, wall, stop_s, notes,
