@@ -39,6 +39,14 @@ the controller publishes ``effort_command`` (the DAQ's watchdog is armed from th
 The experiment starts at the enable: commands computed before it were not applied
 and are not part of the record.  Exit code 2: a bad argument.
 
+``--backend remote`` starts no bridge: the bridge runs on another machine (the robot's
+PC, ``ros2 run hw_bridge bridge_node --ros-args -r __ns:=/fivebar -p backend:=hardware
+...`` there, README "The stack on two machines"); the bringup starts forward kinematics,
+trajectory and controller here, waits up to ``REMOTE_BRIDGE_WAIT_S`` for that bridge's
+``bridge_state``, and judges and reports the run from it as from its own.  The remote
+bridge keeps running after the run (in ``timeout``, zero output, once the controller
+stopped).
+
 This is what ``ros2 launch fivebar_control sim.launch.py`` does for users with a full
 ROS 2 install (``launch`` and ``launch_ros`` are not installable from PyPI).
 """
@@ -90,6 +98,10 @@ TIMEOUT_LIMIT_S = 2.0
 #: the default --timeout is this + 1.5 x the duration (8 x in lockstep): the four nodes'
 #: start-up took up to 60 s on this 2-core VM when other sessions loaded it (load 15)
 START_UP_ALLOWANCE_S = 120.0
+#: seconds the bringup waits for the bridge_state of a bridge it did not start (--backend remote)
+REMOTE_BRIDGE_WAIT_S = 60.0
+#: the --backend values: the bridge's own two, and a bridge on another machine
+BACKENDS = ("sim", "hardware", "remote")
 #: seconds a disabled bridge waits before the bringup says that it waits for ``enable``
 DISABLED_NOTICE_S = 2.0
 #: exit codes of an interrupted run
@@ -261,6 +273,12 @@ def _say(text: str) -> None:
     print(f"bringup: {text}", file=sys.stderr, flush=True)
 
 
+def _no_remote_bridge(namespace: str) -> str:
+    return (f"--backend remote: no bridge_state from a bridge in {namespace} within {REMOTE_BRIDGE_WAIT_S:.0f} s "
+            f"(is it running on the robot's machine, in ROS_DOMAIN_ID {os.environ.get('ROS_DOMAIN_ID', '0')}, with "
+            "ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET on both machines?)")
+
+
 def run_stack(robot: str, controller: str, mode: str, duration: float, out: str, backend: str = "sim",
               extra: dict[str, list[str]] | None = None, timeout: float | None = None,
               plots: bool = True, enable: bool = False, min_applied_percent: float = MIN_APPLIED_PERCENT,
@@ -275,6 +293,12 @@ def run_stack(robot: str, controller: str, mode: str, duration: float, out: str,
     env.setdefault("PYTHONUNBUFFERED", "1")
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", env["ROS_AUTOMATIC_DISCOVERY_RANGE"])
     params = {k: list(v) for k, v in (extra or {}).items()}
+    remote = backend == "remote"
+    if remote and params.get("bridge"):
+        raise ConfigError(f"--param bridge:{params['bridge'][0]}: with --backend remote the bridge runs on another "
+                          "machine; set its parameters where it is started")
+    if backend not in BACKENDS:
+        raise ConfigError(f"--backend {backend!r}: expected one of {list(BACKENDS)}")
     params.setdefault("controller", []).insert(0, f"controller:={controller}")
     params.setdefault("bridge", []).insert(0, f"backend:={backend}")
     # the realtime auto-enable waits for the readers of joint_states (trajectory, forward
@@ -288,6 +312,7 @@ def run_stack(robot: str, controller: str, mode: str, duration: float, out: str,
     # the bringup's own arguments (--param NODE:NAME:=VALUE ...) are not for rcl
     rclpy.init(args=["stack_bringup"])
     recorder = Recorder(desc.model, duration, reliable=(mode == "lockstep"), namespace=f"/{robot}")
+    recorder.remote_bridge = remote
     executor = make_executor()
     executor.add_node(recorder)
     # every topic of the run into run.mcap beside the report (a rosbag2 MCAP file:
@@ -365,6 +390,9 @@ def run_stack(robot: str, controller: str, mode: str, duration: float, out: str,
                              f"{sorted(recorder.foreign)[0]}; give this run a domain of its own")
                 break
             s = recorder.state
+            if remote and s is None and now - t0 > REMOTE_BRIDGE_WAIT_S:
+                outcome.fail(_no_remote_bridge(recorder.get_namespace()))
+                break
             if s is not None and s.state in ("fault", "estop"):
                 outcome.fail(f"bridge {s.state}: {s.reason}")
                 break
@@ -419,8 +447,9 @@ def run_stack(robot: str, controller: str, mode: str, duration: float, out: str,
                 if why != "stopped":
                     outcome.fail(why)
             else:
-                stack.start(START_ORDER[-1])
-                recorder.bridge_pid = stack.procs[START_ORDER[-1]].pid
+                if not remote:
+                    stack.start(START_ORDER[-1])
+                    recorder.bridge_pid = stack.procs[START_ORDER[-1]].pid
                 threading.Thread(target=monitor, daemon=True).start()
                 while not finished.done():
                     executor.spin_until_future_complete(finished, timeout_sec=0.1)
@@ -579,7 +608,8 @@ def main(argv=None, default_robot: str = "fivebar") -> int:
     ap.add_argument("--robot", default=default_robot)
     ap.add_argument("--controller", default="computed_torque", help=f"one of {list(CONTROLLER_ORDER)}")
     ap.add_argument("--mode", default="lockstep", choices=("lockstep", "realtime"))
-    ap.add_argument("--backend", default="sim", choices=("sim", "hardware"))
+    ap.add_argument("--backend", default="sim", choices=BACKENDS,
+                    help="the bridge's backend; remote: start no bridge, use the one running on another machine")
     ap.add_argument("--duration", type=float, default=None, help="seconds (default: the trajectory's)")
     ap.add_argument("--out", default=None, help="output directory (default results/<robot>-<controller>)")
     ap.add_argument("--param", action="append", metavar="NODE:NAME:=VALUE",
@@ -604,9 +634,14 @@ def main(argv=None, default_robot: str = "fivebar") -> int:
         return 2
     duration = args.duration if args.duration is not None else float(desc.trajectory.get("duration", 10.0))
     out = args.out or os.path.join("results", f"{args.robot}-{args.controller}")
-    doc = run_stack(args.robot, args.controller, args.mode, duration, out, args.backend,
-                    _param_list(args.param), args.timeout, not args.no_plots, enable=args.enable, record=not args.no_record,
-                    min_applied_percent=args.min_applied_percent, max_missing_percent=args.max_missing_percent)
+    try:
+        doc = run_stack(args.robot, args.controller, args.mode, duration, out, args.backend,
+                        _param_list(args.param), args.timeout, not args.no_plots, enable=args.enable,
+                        record=not args.no_record, min_applied_percent=args.min_applied_percent,
+                        max_missing_percent=args.max_missing_percent)
+    except ConfigError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     m = doc["controllers"][args.controller]
     print(json.dumps({"out": out, "ok": doc["ok"], "rms_error_mm": m["rms_error_mm"],
                       "max_error_mm": m["max_error_mm"], "missing_samples": m["missing_samples"],

@@ -68,6 +68,7 @@ class Recorder(Node):
         # emulated bridge names its in-process link after its pid (hardware_id), so the
         # bridge_state of another stack in the same ROS domain can be told apart
         self.bridge_pid: int | None = None
+        self.remote_bridge = False           # bringup --backend remote: the bridge of this namespace is the run's
         self.foreign: set[str] = set()
         self.create_subscription(Float64MultiArray, "controller_state", self.on_state,
                                  QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000,
@@ -137,7 +138,8 @@ class Recorder(Node):
     # ------------------------------------------------------------ bridge_state
     def on_bridge_state(self, msg):
         hw = msg.hardware_id
-        if "hw_bridge-sim-" in hw and (self.bridge_pid is None or f"hw_bridge-sim-{self.bridge_pid}-" not in hw):
+        if not self.remote_bridge and "hw_bridge-sim-" in hw and (
+                self.bridge_pid is None or f"hw_bridge-sim-{self.bridge_pid}-" not in hw):
             self.foreign.add(hw)
             return
         s, why = bridge_state.decode(msg)
