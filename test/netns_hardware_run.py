@@ -28,6 +28,16 @@ realtime) over ``udp_multicast``; it reports the bringup's exit code and metrics
 DAQ's own counters and log lines, the in-process simulation's figure to compare with,
 and the processes left in the namespace.
 
+``python test/netns_hardware_run.py two_hosts [--cuts 0.1,1] [--for-good] [--duration S]
+[--out DIR]`` is the stack on two "hosts": this process's network namespace is the robot's
+PC (the emulated DAQ and the bridge, the CAN bus on its loopback), a second one (``ip
+netns add``, inside this run's private mount namespace) is the desktop (forward
+kinematics, trajectory and controller, started by ``stack_bringup.bringup --backend
+remote --enable``), joined by a veth pair; DDS crosses it with
+``ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET`` and UDP only (no shared memory between the
+"hosts").  Once the loop is closed, the link is cut (``ip link set robot0 down``) for each
+of ``--cuts`` seconds, or for good; the bridge's states are watched from the robot's side.
+
 ``python test/netns_hardware_run.py flood GROUP COUNT`` is the flood's own process.
 """
 from __future__ import annotations
@@ -45,6 +55,10 @@ import time
 
 GROUP_ALONE = "239.74.163.3"
 GROUP_LOOP = "239.74.163.2"
+GROUP_TWO_HOSTS = "239.74.163.4"
+#: the two hosts' link: the robot's end (in this namespace) and the desktop's (in DESK)
+LINK, DESK = ("robot0", "10.231.0.1/24"), ("desk0", "10.231.0.2/24")
+DESK_NS = "desk"
 NS = "/fivebar"
 FLOOD = 100_000
 KP, KD, AMPLITUDE, FREQ = 5.0, 0.3, 0.05, 0.5      # the PD: N*m/rad, N*m*s/rad, rad, Hz
@@ -513,7 +527,191 @@ def scenario_stack(duration, out):
     return result
 
 
+def sh(*cmd, ns=None):
+    """A command, in the desktop's namespace with ``ns``; raises naming it when it fails."""
+    argv = (["ip", "netns", "exec", ns] if ns else []) + list(cmd)
+    r = subprocess.run(argv, capture_output=True, text=True)
+    if r.returncode != 0:
+        raise RuntimeError(f"{' '.join(argv)}: {r.stderr.strip() or r.returncode}")
+
+
+def setup_two_hosts():
+    """Namespaces and the veth link (module docstring); DDS over UDP, discovery on the subnet."""
+    for cmd in (["mount", "-t", "tmpfs", "tmpfs", "/dev/shm"], ["mount", "-t", "tmpfs", "tmpfs", "/run"],
+                ["ip", "link", "set", "lo", "up"], ["ip", "route", "add", f"{GROUP_TWO_HOSTS}/32", "dev", "lo"],
+                ["ip", "netns", "add", DESK_NS],
+                ["ip", "link", "add", LINK[0], "type", "veth", "peer", "name", DESK[0]],
+                ["ip", "link", "set", DESK[0], "netns", DESK_NS],
+                ["ip", "addr", "add", LINK[1], "dev", LINK[0]], ["ip", "link", "set", LINK[0], "up"],
+                ["ip", "route", "add", "224.0.0.0/4", "dev", LINK[0]]):
+        sh(*cmd)
+    for cmd in (["ip", "link", "set", "lo", "up"], ["ip", "addr", "add", DESK[1], "dev", DESK[0]],
+                ["ip", "link", "set", DESK[0], "up"], ["ip", "route", "add", "224.0.0.0/4", "dev", DESK[0]]):
+        sh(*cmd, ns=DESK_NS)
+    os.environ.update(ROS_AUTOMATIC_DISCOVERY_RANGE="SUBNET", FASTDDS_BUILTIN_TRANSPORTS="UDPv4")
+
+
+def link(up: bool):
+    sh("ip", "link", "set", LINK[0], "up" if up else "down")
+    if up:          # an interface set down loses its routes; the multicast one is this script's
+        sh("ip", "route", "replace", "224.0.0.0/4", "dev", LINK[0])
+
+
+class StateWatch:
+    """The robot's side of DDS: the bridge's state and diagnostics, nothing else (no reader
+    of joint_states, no publisher of effort_command: the run's controller is the desktop's)."""
+
+    def __init__(self):
+        import rclpy
+        from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+        from rclpy.experimental import EventsExecutor
+
+        from ros_plumbing import bridge_state
+
+        self.rclpy = rclpy
+        rclpy.init()
+        self.node = rclpy.create_node("robot_side_watch", namespace=NS)
+        self.states: list[tuple[float, object]] = []
+        self.values: dict = {}
+        self.node.create_subscription(DiagnosticStatus, bridge_state.TOPIC,
+                                      lambda m: self.states.append((time.monotonic(), bridge_state.decode(m)[0])),
+                                      bridge_state.qos())
+        self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, 50)
+        self.ex = EventsExecutor()
+        self.ex.add_node(self.node)
+        self.done = rclpy.task.Future()
+        self.thread = threading.Thread(target=self._spin, daemon=True)
+        self.thread.start()
+
+    def _spin(self):
+        while not self.done.done():
+            self.ex.spin_until_future_complete(self.done, timeout_sec=0.05)
+
+    def _on_diag(self, msg):
+        for st in msg.status:
+            if st.name.startswith(f"{NS}/") and "CAN bridge" in st.name:
+                self.values = {kv.key: kv.value for kv in st.values}
+
+    def state(self):
+        return self.states[-1][1] if self.states else None
+
+    def changes(self, t_ref):
+        """(seconds after t_ref, state, reason) of every change of state."""
+        out, last = [], None
+        for t, s in self.states:
+            if s is not None and s.state != last:
+                out.append((round(t - t_ref, 3), s.state, s.reason))
+                last = s.state
+        return out
+
+    def close(self):
+        self.done.set_result(True)
+        self.thread.join(5)
+        self.node.destroy_node()
+        self.rclpy.try_shutdown()
+
+
+#: the bridge's counters a two-host run reports
+TWO_HOSTS_BRIDGE = ("state", "timeouts", "resumes", "faults", "fault_causes", "commands_applied", "samples",
+                    "device_state", "device_watchdog_trips", "feedback_missing", "can_foreign_commander")
+
+
+def scenario_two_hosts(duration, cuts, for_good, out):
+    """The stack on two hosts (module docstring); the link cut ``cuts`` times (seconds each),
+    1.5 s apart, from 1 s after the loop closed; or for good."""
+    result = {"group": GROUP_TWO_HOSTS, "duration": duration, "cuts_s": cuts, "for_good": for_good, "out": out}
+    watch = StateWatch()
+    dev = br = bu = None
+    try:
+        dev = device(GROUP_TWO_HOSTS)
+        result["device_serving"] = dev.wait_line("serving fivebar", 120)
+        br = bridge(GROUP_TWO_HOSTS, "mode:=realtime")
+        argv = ["ip", "netns", "exec", DESK_NS, sys.executable, "-m", "stack_bringup.bringup", "--robot", "fivebar",
+                "--controller", "computed_torque", "--mode", "realtime", "--backend", "remote", "--enable",
+                "--duration", str(duration), "--out", out, "--no-plots",
+                # judged by the test, from the figures: realtime on this shared 2-core VM loses samples
+                "--min-applied-percent", "50", "--max-missing-percent", str(MAX_MISSING_PERCENT)]
+        result["command"] = " ".join(argv[4:])
+        bu = Child("bringup", argv)
+        t0 = time.monotonic()
+        closed = None
+        while time.monotonic() - t0 < 240 and bu.proc.poll() is None:
+            s = watch.state()
+            if s is not None and s.closed:
+                closed = time.monotonic()
+                break
+            time.sleep(0.02)
+        result["loop_closed"] = closed is not None
+        t_ref = closed if closed is not None else time.monotonic()
+        result["cuts"] = []
+        if closed is not None:
+            time.sleep(1.0)
+            for i, seconds in enumerate(["for good"] if for_good else cuts):
+                if i:
+                    time.sleep(1.5)
+                t_down = time.monotonic()
+                link(False)
+                if seconds == "for good":
+                    result["cuts"].append({"at_s": round(t_down - t_ref, 3), "seconds": "for good"})
+                    break
+                time.sleep(seconds)
+                link(True)
+                result["cuts"].append({"at_s": round(t_down - t_ref, 3),
+                                       "seconds": round(time.monotonic() - t_down, 3)})
+        try:
+            result["bringup_exit"] = bu.proc.wait(120 + 2 * duration)
+        except subprocess.TimeoutExpired:
+            result["bringup_exit"] = bu.stop(signal.SIGINT, 30)[0]
+        time.sleep(1.0)                     # the robot's side: what the bridge does now
+        s = watch.state()
+        result["bridge_after"] = None if s is None else {"state": s.state, "reason": s.reason,
+                                                         "accepting": s.accepting, "sample": s.sample}
+        result["bridge_counters"] = {k: watch.values.get(k) for k in TWO_HOSTS_BRIDGE}
+        result["bridge_states"] = watch.changes(t_ref)[:40]
+        result["bridge_sigint"] = br.stop()
+        result["device_sigint"] = dev.stop()
+    finally:
+        for child in (bu, br, dev):
+            if child is not None and child.proc.poll() is None:
+                child.proc.kill()
+        watch.close()
+    time.sleep(0.3)
+    result["device_counters"] = device_counters(dev)
+    result["device_trouble"] = [line for _, line in dev.lines if any(t in line for t in DAQ_TROUBLE)][:12]
+    result["bringup_tail"] = [line for _, line in bu.lines[-6:]] if bu is not None else []
+    result["leftovers"] = namespace_processes()
+    try:
+        with open(os.path.join(out, "metrics.json")) as fh:
+            doc = json.load(fh)
+    except (OSError, ValueError) as exc:
+        result["metrics"] = f"no metrics.json: {exc}"
+        return result
+    m = doc["controllers"]["computed_torque"]
+    ros = doc["ros"]
+    result["metrics"] = {
+        "ok": doc["ok"], "error": doc["error"], "exit_code": doc["exit_code"], "rms_error_mm": m["rms_error_mm"],
+        "max_error_mm": m["max_error_mm"], "missing_samples": m["missing_samples"],
+        "applied_percent": doc["control"]["applied_percent"], "trajectory": ros["trajectory"],
+        "exit_codes": ros["exit_codes"],
+        # each node's sample ages (the per-hop budget: one CLOCK_MONOTONIC, one kernel)
+        "ages": {node: {k: v for k, v in values.items() if k.startswith("age_") or k.startswith("command_age")}
+                 for node, values in ros["diagnostics"].items()}}
+    return result
+
+
 def main():
+    if len(sys.argv) > 1 and sys.argv[1] == "two_hosts":
+        ap = argparse.ArgumentParser(prog="netns_hardware_run.py two_hosts")
+        ap.add_argument("--duration", type=float, default=8.0, help="seconds of experiment")
+        ap.add_argument("--cuts", default="", help="comma-separated seconds of each link cut, e.g. 0.1,1")
+        ap.add_argument("--for-good", action="store_true", help="cut the link once, for good")
+        ap.add_argument("--out", default="/tmp/netns_two_hosts", help="the bringup's output directory")
+        args = ap.parse_args(sys.argv[2:])
+        setup_two_hosts()
+        cuts = [float(x) for x in args.cuts.split(",") if x.strip()]
+        print("RESULT " + json.dumps({"two_hosts": scenario_two_hosts(args.duration, cuts, args.for_good, args.out)}),
+              flush=True)
+        return 0
     if len(sys.argv) > 1 and sys.argv[1] == "flood":
         flood_process(sys.argv[2], int(sys.argv[3]))
         return 0
