@@ -6,6 +6,8 @@
   minus the sample's stamp) p50/p99/max, CPU % per process, tracking RMS against the
   in-process simulation with one sample of delay;
 * lockstep run (default 5 s): samples per second;
+* each process's resident memory at the end of a run and its peak (``memory_mb``, also in
+  the bringup's ``metrics.json``: ``ros.memory_mb``);
 * the machine's share: ``vm_steal_percent``, the CPU time the hypervisor took from this
   VM during the realtime run (/proc/stat "steal"), and with ``--floor S`` a bare 1 kHz
   loop (the bridge's sleep to absolute deadlines, SCHED_FIFO 50 when permitted, no work)
@@ -160,7 +162,8 @@ def main(argv=None) -> int:
                 rt["missed_deadlines_percent"] = round(100.0 * rt["missed_deadlines"] / rt["samples"], 3)
             ref = inprocess_reference(desc, args.controller, args.realtime)
             rt.update({"cpu_percent": doc["ros"]["cpu_percent"], "recorded_to_mcap": not args.no_record,
-                       "cpu_percent_running": doc["ros"].get("cpu_percent_running"), "rms_error_mm": m["rms_error_mm"],
+                       "cpu_percent_running": doc["ros"].get("cpu_percent_running"),
+                       "memory_mb": doc["ros"].get("memory_mb"), "rms_error_mm": m["rms_error_mm"],
                        "rms_error_mm_inprocess_delay1": ref["rms_error_mm"],
                        "missing_samples": m["missing_samples"], "vm_steal_percent": vm_steal,
                        "applied_percent": doc["control"].get("applied_percent"),
@@ -178,6 +181,7 @@ def main(argv=None) -> int:
             out["lockstep"] = {"samples_per_second": doc["ros"]["samples_per_second"],
                                "wall_time_s": doc["ros"]["wall_time_s"],
                                "cpu_percent": doc["ros"]["cpu_percent"],
+                               "memory_mb": doc["ros"].get("memory_mb"),
                                "rms_error_mm": doc["controllers"][args.controller]["rms_error_mm"],
                                "error": doc.get("error")}
     print(json.dumps(out, indent=2))

@@ -71,6 +71,10 @@ def test_lockstep_stack_equals_the_inprocess_simulation(tmp_path, controller):
     assert m["missing_samples"] == 0
     assert set(doc["ros"]["exit_codes"].values()) == {0}
     assert doc["control"]["applied_percent"] == 100.0          # lockstep: every sample's command applied
+    # each process's resident memory at the end and its peak (issue 15's figure), read from /proc
+    mem = doc["ros"]["memory_mb"]
+    assert set(mem) == {"controller", "forward_kinematics", "trajectory", "bridge", "recorder"}, mem
+    assert all(50 < v["rss_mb"] <= v["peak_mb"] < 4096 for v in mem.values()), mem
     assert m["rms_error_mm"] == pytest.approx(ref["rms_error_mm"], rel=1e-9)
     assert m["max_error_mm"] == pytest.approx(ref["max_error_mm"], rel=1e-9)
 

@@ -122,6 +122,20 @@ def _cpu_seconds(pid: int) -> float | None:
         return None
 
 
+def _memory_mb(pid: int | str = "self") -> dict | None:
+    """Resident memory of a process now and at its peak (VmRSS, VmHWM), MB; None if gone."""
+    out = {}
+    try:
+        with open(f"/proc/{pid}/status", encoding="ascii") as fh:
+            for line in fh:
+                key, _, value = line.partition(":")
+                if key in ("VmRSS", "VmHWM"):
+                    out["rss_mb" if key == "VmRSS" else "peak_mb"] = round(int(value.split()[0]) / 1024, 1)
+    except (OSError, ValueError, IndexError):
+        return None
+    return out or None
+
+
 #: --enable: a refusal for one of these (transient) reasons is tried again, every 0.5 s, up
 #: to ENABLE_TRIES calls in all (a stall of the bridge leaves its protection without a fresh
 #: sample for a moment: "no recent feedback"); any other refusal fails the run at once
@@ -166,6 +180,7 @@ class Stack:
         self.logs: dict[str, str] = {}
         self.cpu: dict[str, float] = {}
         self.cpu_window: dict[str, float] = {}
+        self.memory: dict[str, dict] = {}     # each process's resident memory at the end of the run
         self._window0: tuple[float, dict[str, float]] | None = None
         self.t_start: dict[str, float] = {}
         self.params = params
@@ -205,6 +220,8 @@ class Stack:
         now = time.monotonic()
         if self._window0 is not None:
             self.cpu_window["recorder"] = 100.0 * (time.process_time() - self._own0) / max(now - self._window0[0], 1e-9)
+        self.memory = {name: m for name, p in self.procs.items() if (m := _memory_mb(p.pid)) is not None}
+        self.memory["recorder"] = _memory_mb()        # this process: the recording and the report
         for name, p in self.procs.items():
             c = _cpu_seconds(p.pid)
             if c is not None:
@@ -564,6 +581,7 @@ def _report(robot, controller, mode, backend, desc, out, stack, recorder, outcom
                                                                 1e-9), 1),
            "exit_codes": codes, "cpu_percent": {k: round(v, 1) for k, v in stack.cpu.items()},
            "cpu_percent_running": {k: round(v, 1) for k, v in stack.cpu_window.items()},
+           "memory_mb": stack.memory,
            "processes": stack.process_stats(), "diagnostics": diag,
            "trajectory": None if recorder.trajectory is None else {
                "t0_ns": recorder.trajectory.t0_ns, "pauses": recorder.trajectory.pauses,
