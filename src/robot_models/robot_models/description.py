@@ -21,7 +21,8 @@ from .base import ConfigError, RobotModel
 from .simulation.signal_chain import ActuatorSpec, DaqSpec, SignalChain
 
 _TOP_KEYS = {"robot", "model", "kinematics", "actuators", "daq", "signal_processing",
-             "simulation", "trajectory", "controllers", "geometry", "inertia", "protection"}
+             "simulation", "trajectory", "controllers", "geometry", "inertia", "protection",
+              "motion_limits"}
 
 
 #: robot name -> "module:Class" of its model, imported only when that robot is loaded
@@ -91,6 +92,7 @@ class RobotDescription:
     joint_limits: tuple[np.ndarray, np.ndarray] | None
     raw: dict = field(repr=False, default_factory=dict)
     protection: "Protection | None" = None
+    motion_limits: "MotionLimits | None" = None
 
     def gains_for(self, controller: str) -> dict:
         if controller not in self.gains:
@@ -169,6 +171,28 @@ def _protection(p, n: int) -> Protection:
                       hold=hold)
 
 
+@dataclass(frozen=True)
+class MotionLimits:
+    """The ``motion_limits`` section: the largest speed and acceleration of each pose
+    coordinate (m or rad, /s, /s^2) for motions planned at run time (the trajectory
+    node's goals and its hold stop, pose_control.replan).  Both arrays (n,), > 0."""
+
+    velocity: np.ndarray
+    acceleration: np.ndarray
+
+
+def _motion_limits(p, n: int) -> MotionLimits:
+    if not isinstance(p, dict) or set(p) != {"velocity", "acceleration"}:
+        raise ConfigError(f"motion_limits: must be a mapping with velocity and acceleration, got {p!r}")
+    out = {}
+    for key in ("velocity", "acceleration"):
+        a = _vec(p[key], n, f"motion_limits.{key}")
+        if np.any(a <= 0):
+            raise ConfigError(f"motion_limits.{key}: must be > 0 for every pose coordinate, got {p[key]!r}")
+        out[key] = a
+    return MotionLimits(**out)
+
+
 def load_description(name_or_path: str = "fivebar", overrides: dict | None = None) -> RobotDescription:
     data = deep_update(read_yaml(name_or_path), overrides)
     unknown = set(data) - _TOP_KEYS
@@ -216,9 +240,12 @@ def load_description(name_or_path: str = "fivebar", overrides: dict | None = Non
 
     protection = None if data.get("protection") is None else _protection(data["protection"], n)
 
+    limits_of_motion = None if data.get("motion_limits") is None else _motion_limits(data["motion_limits"], n)
+
     gains = data.get("controllers") or {}
     if not isinstance(gains, dict):
         raise ConfigError("controllers: must be a mapping controller -> gains")
     return RobotDescription(name=name, model=model, chain=chain, gains=gains, simulation=sim,
                             trajectory=dict(data.get("trajectory") or {}),
-                            velocity_filter_hz=vf, joint_limits=limits, raw=data, protection=protection)
+                            velocity_filter_hz=vf, joint_limits=limits, raw=data, protection=protection,
+                            motion_limits=limits_of_motion)

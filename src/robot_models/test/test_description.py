@@ -71,3 +71,19 @@ def test_a_bool_is_refused_in_a_friction_list_naming_the_entry(robot, overrides,
     with pytest.raises(ConfigError, match=rf"^{re.escape(field)}: must be a finite number >= 0, got (True|False)$"):
         load_description(robot, overrides)
 
+
+
+def test_motion_limits_are_loaded_per_pose_coordinate_and_checked():
+    from robot_models.description import MotionLimits
+    for robot, n in (("fivebar", 2), ("hexapod", 6)):
+        lim = load_description(robot).motion_limits
+        assert isinstance(lim, MotionLimits)
+        assert lim.velocity.shape == lim.acceleration.shape == (n,)
+        assert np.all(lim.velocity > 0) and np.all(lim.acceleration > 0)
+    assert load_description("serial2r").motion_limits is None
+    with pytest.raises(ConfigError, match=r"^motion_limits.acceleration: must be > 0 for every pose coordinate"):
+        load_description("fivebar", {"motion_limits": {"acceleration": [0.5, 0.0]}})
+    with pytest.raises(ConfigError, match=r"^motion_limits.velocity: expected 2 finite numbers"):
+        load_description("fivebar", {"motion_limits": {"velocity": [0.1]}})
+    with pytest.raises(ConfigError, match=r"^motion_limits: must be a mapping with velocity and acceleration"):
+        load_description("fivebar", {"motion_limits": {"speed": [0.1, 0.1]}})

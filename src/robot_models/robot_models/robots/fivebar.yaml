@@ -84,6 +84,11 @@ simulation:
   coulomb_smoothing: 0.005  # rad/s: sign(v) -> tanh(v / 0.005) in the simulated plant only
   initial_q: [0.0, 1.5707963267948966]
 
+motion_limits:              # per pose coordinate, for motions planned at run time (goals, hold: pose_control.replan)
+  velocity: [0.1, 0.1]      # m/s. ASSUMPTION: 2.5x the thesis circle (0.04 m/s); at 0.1 m/s in any direction,
+                            # anywhere singularity_margin allows, no joint exceeds 3.59 rad/s < protection 4.0
+  acceleration: [0.5, 0.5]  # m/s^2. ASSUMPTION: a 0.1 m/s stop in 0.2 s; well under the 1 N*m effort limit
+
 trajectory:                 # thesis 4.7: smooth start into a circle, period 2 pi s, 19 s
   kind: circle
   start: [0.0, 0.127]

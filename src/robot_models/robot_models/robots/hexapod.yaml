@@ -94,6 +94,12 @@ simulation:
   coulomb_smoothing: 0.001  # m/s: sign(v) -> tanh(v / 0.001) in the simulated plant only
   initial_q: [0.1765, 0.1765, 0.1765, 0.1765, 0.1765, 0.1765]
 
+motion_limits:              # per pose coordinate, for motions planned at run time (goals, hold: pose_control.replan)
+  velocity: [0.02, 0.02, 0.02, 0.05, 0.05, 0.05]        # m/s, rad/s. ASSUMPTION: 1.6x the thesis trajectory
+                            # (0.0126 m/s, 0.033 rad/s); all six at once, within 30 mm / 0.1 rad of home, the
+                            # fastest rail is 0.29 m/s < protection 0.3
+  acceleration: [0.1, 0.1, 0.1, 0.25, 0.25, 0.25]       # m/s^2, rad/s^2. ASSUMPTION: each speed reached in 0.2 s
+
 trajectory:                 # thesis 5.86-5.87: c1 = c2 = c3 = dz = 0.02 m, c4 = c5 = c6 = pi/60 rad,
   kind: ramped_harmonic     # kappa = 0.01 s^-3, omega = 0.2 pi rad/s.  z0 is our home height
   chi0: [0.0, 0.0, 0.42526299525972067, 0.0, 0.0, 0.0]   # 0.42526 (eq. 5.20), not the printed 0.424,
