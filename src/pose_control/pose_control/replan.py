@@ -7,21 +7,37 @@ from the rejoin back to the path has no jump in any of the three.
 :meth:`Rejoin.plan` picks ``T``: at least ``min_time``, lengthened until the largest
 speed of the move is within ``max_speed`` (or 1.25 times the faster of the robot's speed
 at the start and the path's at the end, where those are faster).
+
+The same quintic, ending at rest, is the motion to a goal given at run time and the
+stop of the hold service (:func:`plan_goal`, :func:`plan_stop`): it starts from the
+reference in force (its position, velocity and acceleration), and it takes the shortest
+whole number of samples that keeps the speed and acceleration of every coordinate
+within ``motion_limits`` of the robot description (the peaks are found exactly, from
+the roots of the quintic's derivatives).  A :class:`Rejoin` is a
+:class:`~robot_models.trajectories.Trajectory`: its ``validate`` is the start-up check
+of the path (workspace, joint limits, singularity margin), sample by sample.
 """
 from __future__ import annotations
 
 import math
 
 import numpy as np
+from numpy.polynomial import polynomial as P
+
+from robot_models.trajectories import Trajectory
 
 
-class Rejoin:
+class PlanError(ValueError):
+    """No motion within the limits (the reason names the coordinate and the figures)."""
+
+
+class Rejoin(Trajectory):
     def __init__(self, p0, v0, a0, p1, v1, a1, T: float):
         if not (T > 0 and math.isfinite(T)):
             raise ValueError(f"rejoin duration must be > 0, got {T!r}")
         p0, v0, a0, p1, v1, a1 = (np.asarray(x, dtype=float) for x in (p0, v0, a0, p1, v1, a1))
         self.n = p0.shape[0]
-        self.T = float(T)
+        self.T = self.duration = float(T)
         d = p1 - p0
         c = np.zeros((6, self.n))
         c[0], c[1], c[2] = p0, v0, a0 / 2.0
@@ -46,6 +62,27 @@ class Rejoin:
         out[2 * n:] = 2 * c[2] + t * (6 * c[3] + t * (12 * c[4] + t * 20 * c[5]))
         return out
 
+    def peaks(self) -> tuple[np.ndarray, np.ndarray]:
+        """(largest |velocity|, largest |acceleration|) of each coordinate over [0, T],
+        exactly: at the ends or where the next derivative vanishes (in u = t / T, the
+        terms too small to matter over [0, 1] dropped, so that no rounding residue of a
+        coefficient puts the roots elsewhere)."""
+        scale = self.T ** np.arange(6)
+        vel, acc = np.empty(self.n), np.empty(self.n)
+        for i in range(self.n):
+            pv = P.polyder(self.c[:, i] * scale) / self.T           # d/dt = d/du / T
+            pa = P.polyder(pv) / self.T
+            for poly, out in ((pv, vel), (pa, acc)):
+                us = [0.0, 1.0]
+                slope = P.polyder(poly)
+                big = float(np.abs(slope).max())
+                if big > 0:
+                    slope = P.polytrim(slope, 1e-12 * big)
+                    us += [r.real for r in np.atleast_1d(P.polyroots(slope)) if abs(r.imag) < 1e-9
+                           and 0.0 < r.real < 1.0]
+                out[i] = float(np.abs(P.polyval(np.array(us), poly)).max())
+        return vel, acc
+
     def peak_speed(self, points: int = 200) -> float:
         """Largest |velocity| of any coordinate over the move (sampled)."""
         n = self.n
@@ -68,3 +105,94 @@ class Rejoin:
             if T >= max_time or move.peak_speed() <= limit:
                 return move
             T = min(T * 1.5, max_time)
+
+
+class MotionLimits:
+    """Speed and acceleration limits per coordinate (robot_models MotionLimits), the
+    coordinates' names and units for the reasons, and the sample period ``dt``: every
+    planned move lasts a whole number of samples."""
+
+    def __init__(self, velocity, acceleration, names, units, dt: float, max_time: float = 60.0):
+        self.velocity = np.asarray(velocity, dtype=float)
+        self.acceleration = np.asarray(acceleration, dtype=float)
+        self.names, self.units = tuple(names), tuple(units)
+        self.dt, self.max_time = float(dt), float(max_time)
+
+    def violation(self, move: Rejoin) -> str:
+        """"" if ``move`` keeps every limit, else the first one it breaks, with the figures."""
+        vel, acc = move.peaks()
+        tol = 1.0 + 1e-9
+        for what, peak, lim, per in (("speed", vel, self.velocity, "/s"), ("acceleration", acc, self.acceleration,
+                                                                           "/s^2")):
+            bad = np.nonzero(peak > lim * tol)[0]
+            if bad.size:
+                i = int(bad[0])
+                return (f"{self.names[i]} {what} {peak[i]:.4g} {self.units[i]}{per} > limit {lim[i]:.4g} "
+                        f"{self.units[i]}{per}")
+        return ""
+
+    def shortest(self, start: np.ndarray, end_at) -> Rejoin:
+        """The quintic from ``start`` ([p, v, a], 3n) to rest at ``end_at(T)`` (n) of the fewest
+        samples within the limits; PlanError if the start already breaks them, or none
+        within ``max_time``."""
+        n = start.shape[0] // 3
+        for what, x, lim, per in (("speed", start[n:2 * n], self.velocity, "/s"),
+                                  ("acceleration", start[2 * n:], self.acceleration, "/s^2")):
+            bad = np.nonzero(np.abs(x) > lim)[0]
+            if bad.size:
+                i = int(bad[0])
+                raise PlanError(f"the reference's {self.names[i]} {what} {x[i]:.4g} {self.units[i]}{per} is "
+                                f"already above its limit {lim[i]:.4g} {self.units[i]}{per}")
+
+        def move(k):
+            return to_rest(start, end_at(k * self.dt), k * self.dt)
+
+        last = int(math.ceil(self.max_time / self.dt - 1e-9))
+        lo, hi = 0, 1                      # lo: too short (0: none tried), hi: the candidate
+        while self.violation(move(hi)):
+            if hi >= last:
+                raise PlanError(f"no move within the limits in {self.max_time:g} s "
+                                f"({self.violation(move(hi))})")
+            lo, hi = hi, min(last, int(math.ceil(hi * 1.5)))
+        while hi - lo > 1:                 # hi keeps the limits, lo does not: the fewest samples
+            mid = (lo + hi) // 2
+            if self.violation(move(mid)):
+                lo = mid
+            else:
+                hi = mid
+        return move(hi)
+
+def to_rest(start: np.ndarray, end: np.ndarray, T: float) -> Rejoin:
+    """The quintic from ``start`` ([p, v, a], 3n) to ``end`` (n) at rest in ``T``."""
+    n = end.shape[0]
+    return Rejoin(start[:n], start[n:2 * n], start[2 * n:], end, np.zeros(n), np.zeros(n), T)
+
+
+def plan_goal(start: np.ndarray, goal: np.ndarray, limits: MotionLimits, move_time: float | None = None) -> Rejoin:
+    """From the reference ``start`` ([p, v, a], 3n) to ``goal`` (n) at rest.  Without
+    ``move_time`` the shortest move within ``limits``; with it, that long (rounded up to
+    a whole sample), or PlanError naming the limit it breaks and the shortest time."""
+    goal = np.asarray(goal, dtype=float)
+    if move_time is None:
+        return limits.shortest(start, lambda T: goal)
+    T = math.ceil(move_time / limits.dt - 1e-9) * limits.dt
+    if not (T > 0 and T <= limits.max_time):
+        raise PlanError(f"move time {move_time:g} s: must be > 0 and at most {limits.max_time:g} s")
+    move = to_rest(start, goal, T)
+    why = limits.violation(move)
+    if why:
+        try:
+            best = f"the shortest within the limits is {limits.shortest(start, lambda T: goal).T:.3f} s"
+        except PlanError as exc:
+            best = str(exc)
+        raise PlanError(f"move time {move_time:g} s too short: {why}; {best}")
+    return move
+
+
+def plan_stop(start: np.ndarray, limits: MotionLimits) -> Rejoin:
+    """The quickest stop within ``limits`` from the reference ``start`` ([p, v, a], 3n): a
+    quintic of T to rest at p + v T / 2 + a T^2 / 12 (from a constant speed v it slows
+    down monotonically, v (1 - 3 u^2 + 2 u^3), u = t / T)."""
+    n = start.shape[0] // 3
+    p, v, a = start[:n], start[n:2 * n], start[2 * n:]
+    return limits.shortest(start, lambda T: p + v * (T / 2.0) + a * (T * T / 12.0))

@@ -65,7 +65,14 @@ def sample_kernel(kind, params, n, t, out):
 
 
 class TrajectoryError(ValueError):
-    """The trajectory leaves the workspace or comes too near a singularity."""
+    """The trajectory leaves the workspace or comes too near a singularity; ``t`` and
+    ``chi`` (from :meth:`Trajectory.validate`): the time and pose of the first sample
+    that fails, None when the error is not about a sample."""
+
+    def __init__(self, message: str, t: float | None = None, chi=None):
+        super().__init__(message)
+        self.t = t
+        self.chi = None if chi is None else np.array(chi, dtype=float)
 
 
 def _vec(v, n, where):
@@ -109,28 +116,30 @@ class Trajectory:
         worst_t = 0.0
         q_min = np.full(model.n, np.inf)
         q_max = np.full(model.n, -np.inf)
-        steps = int(math.floor(self.duration / dt + 1e-9))
+        steps = int(math.ceil(self.duration / dt - 1e-9))     # the last sample is the end
         for k in range(steps + 1):
             t = min(k * dt, self.duration)
             chi, chid, _ = self.sample(t)
             st = model.state_from_pose(chi, chid)
             where = f"t = {t:.3f} s, pose {np.array2string(chi, precision=5)}"
+
+            def fail(why):
+                raise TrajectoryError(f"{where}: {why}", t, chi)
             if not st.ok:
-                raise TrajectoryError(f"{where}: {st.reason}")
+                fail(st.reason)
             m = min(st.margins.values())
             if m < worst:
                 worst, worst_t = m, t
             if m < margin:
                 name = min(st.margins, key=st.margins.get)
-                raise TrajectoryError(f"{where}: too near a singularity, {name} = {m:.3f} < margin {margin:.3f}")
+                fail(f"too near a singularity, {name} = {m:.3f} < margin {margin:.3f}")
             if limits is not None:
                 lo, hi = limits
                 bad = np.nonzero((st.q < lo) | (st.q > hi))[0]
                 if bad.size:
                     j = int(bad[0])
-                    raise TrajectoryError(
-                        f"{where}: joint {model.joint_names[j]} = {st.q[j]:.4f} outside its limits "
-                        f"[{lo[j]:.4f}, {hi[j]:.4f}]")
+                    fail(f"joint {model.joint_names[j]} = {st.q[j]:.4f} outside its limits "
+                         f"[{lo[j]:.4f}, {hi[j]:.4f}]")
             q_min = np.minimum(q_min, st.q)
             q_max = np.maximum(q_max, st.q)
         return {"min_margin": worst, "min_margin_time": worst_t, "q_min": q_min, "q_max": q_max}
