@@ -441,7 +441,7 @@ class Probe:
         from rclpy.node import Node
         from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
         from sensor_msgs.msg import JointState
-        from std_msgs.msg import Float64MultiArray
+        from std_msgs.msg import Float64MultiArray, String
         from std_srvs.srv import Trigger
 
         from ros_plumbing import bridge_state, trajectory_state
@@ -459,6 +459,7 @@ class Probe:
         self.traj = []          # (monotonic s, TrajectoryState)
         self.bridge = []        # (monotonic s, BridgeState)
         self.diag = []          # (header stamp ns, status name, level, message)
+        self.goal_status = []   # goal_status documents (dicts), in order
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20000, reliability=ReliabilityPolicy.RELIABLE
                          if reliable else ReliabilityPolicy.BEST_EFFORT)
         reader = JointStateReader(self.model.joint_names)
@@ -495,8 +496,12 @@ class Probe:
         self.node.create_subscription(DiagnosticStatus, bridge_state.TOPIC, lambda m: self._add(
             self.bridge, (time.monotonic(), bridge_state.decode(m)[0])), bridge_state.qos())
         self.node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 100)
+        self.node.create_subscription(String, "goal_status", lambda m: self._add(
+            self.goal_status, json.loads(m.data)), bridge_state.qos())
+        self.goal_pub = self.node.create_publisher(Float64MultiArray, "goal", 10)
+        self.Float64MultiArray = Float64MultiArray
         self.Trigger = Trigger
-        self.clients = {s: self.node.create_client(Trigger, s) for s in ("enable", "estop")}
+        self.clients = {s: self.node.create_client(Trigger, s) for s in ("enable", "estop", "hold")}
         self.executor = make_executor()
         self.executor.add_node(self.node)
 
@@ -546,20 +551,40 @@ class Probe:
     def trajectory(self):
         return self.traj[-1][1] if self.traj else None
 
+    def send_goal(self, values, status, timeout=30.0):
+        """Publish ``values`` on goal; the first goal_status after it with ``status``."""
+        self.wait(lambda: self.goal_pub.get_subscription_count() > 0, timeout, "the trajectory's goal subscription")
+        with self.lock:
+            mark = len(self.goal_status)
+        self.goal_pub.publish(self.Float64MultiArray(data=[float(v) for v in values]))
+        return self.goal_event(mark, status, timeout), mark
+
+    def goal_event(self, mark, status, timeout=30.0):
+        """The first goal_status document from index ``mark`` on with ``status``."""
+        return self.wait(lambda: next((d for d in self.goal_status[mark:] if d["status"] == status), None),
+                         timeout, f"goal_status {status}")
+
+    def newest_pose(self, after=-1):
+        """(stamp, pose) of the newest pose sample, once there is one stamped after ``after``."""
+        stamp = self.wait(lambda: self.pose and max(self.pose) > after and max(self.pose), 30, "a pose sample")
+        with self.lock:
+            return stamp, self.pose[stamp][:self.model.n].copy()
+
     def stamps(self):
         """Stamps of the controller_state samples received, in order."""
         with self.lock:
             return sorted(self.cstate)
 
 
-def start_stack(tmp_path, domain, mode, names, controller="computed_torque", duration=2.0, params=None):
+def start_stack(tmp_path, domain, mode, names, controller="computed_torque", duration=2.0, params=None,
+                robot="fivebar"):
     """The nodes ``names`` as processes of a bringup Stack (``stack.start(name)`` adds one)."""
     from stack_bringup.bringup import Stack
 
     p = {"controller": [f"controller:={controller}"], "trajectory": [f"trajectory.duration:={duration}"]}
     for k, v in (params or {}).items():
         p.setdefault(k, []).extend(v)
-    stack = Stack("fivebar", mode, p, env(domain), str(tmp_path))
+    stack = Stack(robot, mode, p, env(domain), str(tmp_path))
     for name in names:
         stack.start(name)
     _STARTED.extend(stack.procs.values())
@@ -568,9 +593,10 @@ def start_stack(tmp_path, domain, mode, names, controller="computed_torque", dur
 
 def wait_until_up(probe, stack, names, timeout=120):
     """Until each node in ``names`` is seen (its first message or diagnostics)."""
+    robot = stack.robot
     seen = {"bridge": lambda: probe.js, "trajectory": lambda: probe.traj,
-            "forward_kinematics": lambda: any(d[1] == "fivebar/forward_kinematics" for d in probe.diag),
-            "controller": lambda: any(d[1] == "fivebar/controller" for d in probe.diag)}
+            "forward_kinematics": lambda: any(d[1] == f"{robot}/forward_kinematics" for d in probe.diag),
+            "controller": lambda: any(d[1] == f"{robot}/controller" for d in probe.diag)}
     for name in names:
         probe.wait(lambda: seen[name]() or stack.dead(), timeout, f"{name} up")
         assert not stack.dead(), {n: stack.tail(n) for n in stack.dead()}
@@ -882,3 +908,113 @@ def test_a_signal_to_the_process_group_stops_every_node_with_exit_code_0(sig, wh
     assert codes == [0, 0, 0, 0], (codes, outs)
     for m, out in outs.items():
         assert not any(w in out for w in ("Traceback", "terminate called", "Fatal Python")), (m, out)
+
+
+# ------------------------------------------------------------------ goals at run time
+NODES4 = ["bridge", "forward_kinematics", "trajectory", "controller"]
+
+
+def holding_stack(tmp_path, domain, robot, start):
+    """Lockstep stack whose path holds ``start`` (a point-to-point move onto itself), the
+    probe, and a wait until the trajectory has finished that path (it holds the pose)."""
+    pose = "[" + ", ".join(repr(float(v)) for v in start) + "]"
+    params = {"trajectory": ["trajectory.kind:=point_to_point", f"trajectory.start:={pose}",
+                             f"trajectory.goal:={pose}", "trajectory.move_time:=0.05"]}
+    probe = Probe(domain, reliable=True, robot=robot)
+    stack = start_stack(tmp_path, domain, "lockstep", NODES4, duration=0.05, params=params, robot=robot)
+    return probe, stack
+
+
+def wait_holding(probe, stack, state="finished"):
+    wait_until_up(probe, stack, NODES4)
+    probe.wait(lambda: probe.trajectory() and probe.trajectory().state == state, 120, f"trajectory {state}")
+
+
+def settled_pose(probe, samples=300):
+    """The measured pose ``samples`` samples after now (sample time, not wall time)."""
+    stamp, _ = probe.newest_pose()
+    return probe.newest_pose(after=stamp + samples * 1_000_000)
+
+
+def friction_deadband(chi, kp=2530.0) -> float:
+    """The largest pose error at which computed torque (kp, the five-bar's gain) at rest
+    still loses to the plant's Coulomb friction: (kp Ms)^-1 J_A^-T fc, fc the larger of the
+    two directions' coefficients, in every sign combination, at pose ``chi``."""
+    m = load_description("fivebar").model
+    st = m.state_from_pose(np.asarray(chi, dtype=float), np.zeros(2))
+    fc = np.maximum(m.params.fc_pos, m.params.fc_neg)
+    return max(float(np.abs(np.linalg.solve(kp * st.Ms, st.J_A_inv.T @ (np.array([a, b]) * fc))).max())
+               for a in (-1, 1) for b in (-1, 1))
+
+
+def test_goals_on_the_fivebar_are_refused_or_reached_and_hold_stops_a_moving_goal(tmp_path):
+    """Lockstep five-bar holding its start (0, 0.127).  A goal of the wrong length, one
+    outside the workspace and one with too short a move time are refused with the reason,
+    and the robot does not move; a reachable goal is accepted, reached and held (the
+    measured pose within computed torque's Coulomb-friction deadband of it); a slow goal is stopped half way by the hold
+    service, where hold said it would stop."""
+    domain, start = 61, (0.0, 0.127)
+    probe, stack = holding_stack(tmp_path, domain, "fivebar", start)
+    got = {}
+
+    def scenario():
+        wait_holding(probe, stack)
+        _, before = settled_pose(probe, 10)
+        got["length"], _ = probe.send_goal([0.01], "refused")
+        got["outside"], _ = probe.send_goal([0.0, 0.5], "refused")
+        got["short"], _ = probe.send_goal([0.03, 0.14, 0.1], "refused")
+        _, after = settled_pose(probe)
+        got["held"] = float(np.abs(after - before).max())
+        got["state_after_refusals"] = probe.trajectory().state
+        got["accepted"], mark = probe.send_goal([0.03, 0.14], "accepted")
+        got["reached"] = probe.goal_event(mark, "reached")
+        _, got["at_goal"] = settled_pose(probe)
+        got["state_at_goal"] = probe.wait(lambda: probe.trajectory().state == "at_goal" and "at_goal", 10,
+                                          "at_goal state")
+        # a slow goal, stopped half way (after 1 s of its 2 s, at its fastest) by hold
+        slow, mark = probe.send_goal([-0.01, 0.12, 2.0], "accepted")
+        s0, _ = probe.newest_pose()
+        probe.newest_pose(after=s0 + 1_000_000_000)
+        with probe.lock:
+            mark = len(probe.goal_status)
+        fut = probe.clients["hold"].call_async(probe.Trigger.Request())
+        probe.wait(fut.done, 10, "the hold service's answer")
+        got["hold"] = fut.result()
+        got["cancelled"] = probe.goal_event(mark, "cancelled")
+        hold = probe.goal_event(mark, "accepted", 10)
+        got["hold_reached"] = probe.goal_event(mark, "reached")
+        got["hold_goal"] = hold
+        _, got["stopped"] = settled_pose(probe)
+
+    try:
+        probe.run(scenario)
+    finally:
+        probe.close()
+        codes = stack.stop()
+    logs = {n: stack.tail(n, 30) for n in stack.procs}
+    assert set(codes.values()) == {0}, (codes, logs)
+    assert "goal has 1 values: expected 2 (the pose x, y)" in got["length"]["reason"], got["length"]
+    assert got["outside"]["reason"].startswith("goal: the planned motion of "), got["outside"]
+    assert "fails the workspace/joint limit/singularity check at t = " in got["outside"]["reason"]
+    assert "too short: " in got["short"]["reason"] and "shortest within the limits is" in got["short"]["reason"]
+    # refused goals leave the robot where it was: it holds its start (at rest, no command changed)
+    assert got["held"] < 1e-6 and got["state_after_refusals"] == "finished", got
+    acc = got["accepted"]
+    assert acc["goal"] == [0.03, 0.14] and 0 < acc["move_time"] < 2.0 and acc["goal_id"] == got["reached"]["goal_id"]
+    # at rest the plant's Coulomb friction holds the robot wherever the law's pull is
+    # weaker: the error left is within that deadband (0.62 mm here), and not zero
+    err = float(np.abs(got["at_goal"] - np.array([0.03, 0.14])).max())
+    assert err < friction_deadband([0.03, 0.14]), (err, got["at_goal"])
+    ok, msg = got["hold"].success, got["hold"].message
+    assert ok and msg.startswith("stopping at "), msg
+    stop_at = np.array(got["hold_goal"]["goal"])
+    assert got["cancelled"]["goal_id"] == got["hold_goal"]["goal_id"] - 1
+    # the stop is on the way, near the middle (it brakes from the fastest point of the move),
+    # and the braking takes a while: the robot was moving
+    assert 0.0 < stop_at[0] < 0.02 and 0.125 < stop_at[1] < 0.135, stop_at
+    assert got["hold_goal"]["move_time"] > 0.05, got["hold_goal"]
+    assert float(np.abs(got["stopped"] - stop_at).max()) < friction_deadband(stop_at), (got["stopped"], stop_at)
+    print(f"goal (0.03, 0.14) planned in {acc['move_time']:.3f} s, held {1e3 * err:.4f} mm from it "
+          f"(deadband {1e3 * friction_deadband([0.03, 0.14]):.3f} mm); "
+          f"hold stopped at {stop_at.tolist()} in {got['hold_goal']['move_time']:.3f} s; refusals: "
+          + " | ".join(got[k]["reason"] for k in ("length", "outside", "short")))

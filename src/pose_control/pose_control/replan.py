@@ -22,9 +22,40 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numpy.polynomial import polynomial as P
 
 from robot_models.trajectories import Trajectory
+
+
+def _horner(coeffs, u: float) -> float:
+    """sum coeffs[k] u^k."""
+    acc = 0.0
+    for c in reversed(coeffs):
+        acc = acc * u + c
+    return acc
+
+
+def _roots_in_unit(coeffs) -> list[float]:
+    """The real roots in (0, 1) of sum coeffs[k] u^k (degree <= 3), the terms too small
+    to matter over [0, 1] dropped (a rounding residue of a leading coefficient would put
+    the roots elsewhere)."""
+    big = max(abs(c) for c in coeffs)
+    coeffs = list(coeffs)
+    while coeffs and abs(coeffs[-1]) <= 1e-12 * big:
+        coeffs.pop()
+    if len(coeffs) < 2:
+        return []
+    if len(coeffs) == 2:
+        roots = [-coeffs[0] / coeffs[1]]
+    elif len(coeffs) == 3:
+        c0, c1, c2 = coeffs
+        disc = c1 * c1 - 4 * c2 * c0
+        if disc < 0:
+            return []
+        q = -0.5 * (c1 + math.copysign(math.sqrt(disc), c1))        # no cancellation
+        roots = [q / c2] + ([c0 / q] if q != 0 else [])
+    else:
+        roots = [r.real for r in np.roots(coeffs[::-1]) if abs(r.imag) <= 1e-9 * max(1.0, abs(r))]
+    return [r for r in roots if 0.0 < r < 1.0]
 
 
 class PlanError(ValueError):
@@ -46,6 +77,12 @@ class Rejoin(Trajectory):
         c[5] = (12 * d - 6 * (v1 + v0) * T + (a1 - a0) * T ** 2) / (2 * T ** 5)
         self.c = c
         self.end = np.concatenate((p1, v1, a1))
+        k = np.arange(6.0)
+        self._rows = np.zeros((3 * self.n, 6))         # p, v, a as rows of coefficients of t^0..t^5
+        self._rows[:self.n] = c.T
+        self._rows[self.n:2 * self.n, :5] = (c[1:] * k[1:, None]).T
+        self._rows[2 * self.n:, :4] = (c[2:] * (k[2:] * (k[2:] - 1))[:, None]).T
+        self._powers = np.ones(6)
 
     def sample_flat(self, t: float, out: np.ndarray | None = None) -> np.ndarray:
         """[p, v, a] (3n) at time t (s) into the move; after T the end state."""
@@ -56,31 +93,23 @@ class Rejoin(Trajectory):
             out[:] = self.end
             return out
         t = max(t, 0.0)
-        c = self.c
-        out[:n] = c[0] + t * (c[1] + t * (c[2] + t * (c[3] + t * (c[4] + t * c[5]))))
-        out[n:2 * n] = c[1] + t * (2 * c[2] + t * (3 * c[3] + t * (4 * c[4] + t * 5 * c[5])))
-        out[2 * n:] = 2 * c[2] + t * (6 * c[3] + t * (12 * c[4] + t * 20 * c[5]))
+        tt = self._powers
+        tt[1], tt[2], tt[3], tt[4], tt[5] = t, t * t, t ** 3, t ** 4, t ** 5
+        np.dot(self._rows, tt, out=out)      # [p; v; a] rows times (1, t, ..., t^5): one call
         return out
 
     def peaks(self) -> tuple[np.ndarray, np.ndarray]:
         """(largest |velocity|, largest |acceleration|) of each coordinate over [0, T],
-        exactly: at the ends or where the next derivative vanishes (in u = t / T, the
-        terms too small to matter over [0, 1] dropped, so that no rounding residue of a
-        coefficient puts the roots elsewhere)."""
-        scale = self.T ** np.arange(6)
+        exactly: at the ends or where the next derivative vanishes (in u = t / T)."""
+        T = self.T
         vel, acc = np.empty(self.n), np.empty(self.n)
         for i in range(self.n):
-            pv = P.polyder(self.c[:, i] * scale) / self.T           # d/dt = d/du / T
-            pa = P.polyder(pv) / self.T
-            for poly, out in ((pv, vel), (pa, acc)):
-                us = [0.0, 1.0]
-                slope = P.polyder(poly)
-                big = float(np.abs(slope).max())
-                if big > 0:
-                    slope = P.polytrim(slope, 1e-12 * big)
-                    us += [r.real for r in np.atleast_1d(P.polyroots(slope)) if abs(r.imag) < 1e-9
-                           and 0.0 < r.real < 1.0]
-                out[i] = float(np.abs(P.polyval(np.array(us), poly)).max())
+            sk = [float(self.c[k, i]) * T ** k for k in range(6)]          # p(u) = sum sk u^k
+            pv = [k * sk[k] / T for k in range(1, 6)]
+            pa = [k * (k - 1) * sk[k] / T ** 2 for k in range(2, 6)]
+            pj = [k * (k - 1) * (k - 2) * sk[k] for k in range(3, 6)]       # d a / du, scaled
+            vel[i] = max(abs(_horner(pv, u)) for u in [0.0, 1.0] + _roots_in_unit(pa))
+            acc[i] = max(abs(_horner(pa, u)) for u in [0.0, 1.0] + _roots_in_unit(pj))
         return vel, acc
 
     def peak_speed(self, points: int = 200) -> float:

@@ -29,6 +29,24 @@ handshake" and "When the loop opens"), following ``bridge_state``:
   the time it was paused, at least ``resume_time`` long and no faster than
   ``resume_speed``; then ``running`` again.  Resuming never asks for a jump.
 
+Goals at run time (docs/INTERFACES.md, "Goals"): a pose on ``goal`` (Float64MultiArray,
+the pose vector, optionally one more value: the move time in s) or ``goal_pose``
+(geometry_msgs/PoseStamped), or the ``hold`` service (std_srvs/Trigger: stop at the
+reference in force), is accepted only while the path runs (or has finished) or a goal is
+held, the loop closed.  The motion is planned from the reference in force (its pose,
+velocity and acceleration: pose_control.replan.plan_goal / plan_stop) to rest within the
+description's ``motion_limits``, validated sample by sample with the path's own start-up
+check, and only then replaces the path (which does not resume) or the previous goal (which
+is ``cancelled``); a refused goal changes nothing.  The states:
+
+* ``goal``      the motion to the goal (the path clock runs on it);
+* ``at_goal``   the goal pose held at rest, until the next goal.
+
+A pause during a goal's motion is a pause of that motion: its clock stands, and the
+rejoin goes back onto it where it was paused, as for the path.  Every goal's fate
+(accepted, refused, reached, cancelled) is logged, counted in /diagnostics and published
+on ``goal_status`` (std_msgs/String, one JSON object, latched).
+
 The state goes to ``trajectory_state`` (ros_plumbing.trajectory_state, latched) on
 every change and to /diagnostics, with the age of each input.
 
@@ -43,6 +61,7 @@ if __name__ == "__main__":     # a process of its own: a stop signal from now on
     from ros_plumbing import stop_signals
     stop_signals.install()
 
+import json
 import math
 import time
 
@@ -50,7 +69,9 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
+from geometry_msgs.msg import PoseStamped
+from std_msgs.msg import Float64MultiArray, String
+from std_srvs.srv import Trigger
 
 from robot_models.base import ConfigError
 from robot_models.trajectories import TrajectoryError, make_trajectory
@@ -63,9 +84,10 @@ from ros_plumbing.messages import JointStateInput, desired_codec
 from ros_plumbing.node_main import NodeConfigError, run, stream_qos
 from ros_plumbing.stats import SampleAges
 
-from .replan import Rejoin
+from .replan import MotionLimits, PlanError, Rejoin, plan_goal, plan_stop
 
 WAITING, HOLDING, RUNNING, PAUSED, REJOINING = "waiting", "holding", "running", "paused", "rejoining"
+GOAL, AT_GOAL = "goal", "at_goal"
 SCALAR_KEYS = ("radius", "omega", "kappa", "duration", "move_time")
 ARRAY_KEYS = ("start", "center", "goal", "chi0", "A", "B", "C")
 
@@ -125,6 +147,15 @@ class TrajectoryNode(Node):
         self.dt_ns = int(round(1e9 * params.declare(self, "dt", 0.001, "Sample period of the bridge (s).",
                                                     lo=1e-5, hi=0.1)))
         n = m.n
+        self.path = self.traj                   # the path; self.traj: the motion in force (path or goal)
+        lim = self.desc.motion_limits
+        self.limits = None if lim is None else MotionLimits(lim.velocity, lim.acceleration, m.pose_names,
+                                                            m.pose_units, self.dt_ns * 1e-9)
+        self.goal = None                        # the goal in force: its goal_status fields, "move"
+        self.goal_count = 0
+        self.goal_counts = {"accepted": 0, "refused": 0, "reached": 0, "cancelled": 0}
+        self.last_goal_refusal = ""
+        self.unit = m.pose_units[0] if len(set(m.pose_units)) == 1 else "m or rad"    # of a pose distance
         self.start_chi = self.traj.sample(0.0)[0].copy()
         self.hold = np.zeros(3 * n)             # the start pose at rest
         self.hold[:n] = self.start_chi
@@ -160,6 +191,11 @@ class TrajectoryNode(Node):
         self.link = BridgeLink(self, self.input_timeout, on_change=self._on_bridge_state)
         self.sub = self.create_subscription(JointState, "joint_states", self.on_joint_states, stream_qos(reliable),
                                             raw=True)
+        self.goal_status_pub = self.create_publisher(String, "goal_status", bridge_state.qos())
+        self.create_subscription(Float64MultiArray, "goal", self.on_goal, 10)
+        self.create_subscription(PoseStamped, "goal_pose", self.on_goal_pose, 10)
+        self.create_service(Trigger, "hold", self.on_hold)
+        self.pose_told = False
         self.diag_pub = self.create_publisher(diag.DiagnosticArray, "/diagnostics", 10)
         self.create_timer(0.5, self.publish_diagnostics)
         self.create_timer(0.1, self._check_inputs)
@@ -215,6 +251,8 @@ class TrajectoryNode(Node):
                 if phase == REJOINING and stamp >= self.rejoin_end_ns:
                     self.stood_ns += stamp - self.pause_from_ns
                     self._set_phase(RUNNING, f"back on the path at {self._path_s(stamp):.3f} s")
+                if self.goal is not None and "reached_at" not in self.goal and self._path_s(stamp) >= self.traj.T:
+                    self._goal_reached(stamp, q, qd)
                 self._publish_ahead(stamp)
                 return
             self._pause(stamp, why)
@@ -365,7 +403,9 @@ class TrajectoryNode(Node):
     def _state(self) -> trajectory_state.TrajectoryState:
         path = self.last_path_ns if self.phase in (RUNNING, REJOINING) else self.path_ns
         phase = self.phase
-        if phase == RUNNING and path * 1e-9 >= self.traj.duration:
+        if phase == RUNNING and self.goal is not None:
+            phase = AT_GOAL if "reached_at" in self.goal else GOAL
+        elif phase == RUNNING and path * 1e-9 >= self.traj.duration:
             phase = "finished"
         return trajectory_state.TrajectoryState(
             state=phase, reason=self.reason, t0_ns=self.t0_ns, path_time=path * 1e-9 if self.t0_ns >= 0 else 0.0,
@@ -377,22 +417,143 @@ class TrajectoryNode(Node):
         if self.throttle(reason[:20]):
             self.get_logger().warning(reason)
 
+    # -------------------------------------------------------------------- goals
+    def on_goal(self, msg: Float64MultiArray):
+        n = self.model.n
+        data = list(msg.data)[msg.layout.data_offset:]
+        goal = {"goal": data[:n], "move_time": data[n] if len(data) == n + 1 else None}
+        if len(data) not in (n, n + 1):
+            return self._refuse(goal, f"goal has {len(data)} values: expected {n} (the pose "
+                                      f"{', '.join(self.model.pose_names)}) or {n + 1} (the pose and the move time)")
+        bad = [name for name, v in zip(self.model.pose_names + ("move_time",), data) if not math.isfinite(v)]
+        if bad:
+            return self._refuse(goal, f"goal: {', '.join(bad)} not finite")
+        if goal["move_time"] is not None and goal["move_time"] <= 0:
+            return self._refuse(goal, f"goal: move time {goal['move_time']:g} s must be > 0 "
+                                      "(leave it out for the shortest move within the limits)")
+        chi = np.array(goal["goal"])
+        angular = list(self.model.angular_pose_indices)
+
+        def plan(start):
+            end = chi.copy()          # angles: the short way round from the reference
+            end[angular] = start[angular] + self.model.pose_error(chi, start[:n])[angular]
+            return plan_goal(start, end, self.limits, goal["move_time"])
+        self._accept("goal", goal, plan)
+
+    def on_goal_pose(self, msg: PoseStamped):
+        p, o = msg.pose.position, msg.pose.orientation
+        if self.model.n == 2:
+            if not self.pose_told:
+                self.pose_told = True
+                self.get_logger().info("goal_pose: the five-bar's pose is (x, y): z and the orientation "
+                                       "are ignored")
+            chi = [p.x, p.y]
+        else:
+            norm = math.sqrt(o.x ** 2 + o.y ** 2 + o.z ** 2 + o.w ** 2)
+            if not (abs(norm - 1.0) < 1e-3):
+                self._refuse({"goal": None, "move_time": None}, f"goal_pose: the orientation is not a unit "
+                             f"quaternion (norm {norm:.6g})")
+                return
+            chi = [p.x, p.y, p.z, *euler_zyx_of_quaternion(o.x, o.y, o.z, o.w)]
+        self.on_goal(Float64MultiArray(data=chi))
+
+    def on_hold(self, request, response):
+        ok, why = self._accept("hold", {"goal": None, "move_time": None},
+                               lambda start: plan_stop(start, self.limits))
+        response.success, response.message = ok, why
+        return response
+
+    def _accept(self, kind: str, goal: dict, plan) -> tuple[bool, str]:
+        """Plan (``plan(start)`` from the reference in force), validate and start a move."""
+        if self.limits is None:
+            return self._refuse(goal, f"{kind}: the robot description has no motion_limits")
+        state = self._state().state
+        start_stamp = None if self.last_stamp is None else self.last_stamp + self.dt_ns
+        engaged, why = (False, "") if start_stamp is None else self._engaged(self.last_stamp)
+        if self.phase != RUNNING or not engaged or start_stamp not in self.sent:
+            return self._refuse(goal, f"{kind} refused while {state}"
+                                      f"{f' ({why})' if why else f': {self.reason}' if self.reason else ''}: "
+                                      "goals are accepted while the path runs or has finished, or a goal is "
+                                      "held, the loop closed")
+        start = self.sent[start_stamp]
+        try:
+            move = plan(start)
+            report = move.validate(self.model)
+        except PlanError as exc:
+            return self._refuse(goal, f"{kind}: {exc}")
+        except TrajectoryError as exc:
+            where = "" if exc.chi is None else (
+                f"; the end {np.array2string(move.end[:self.model.n], precision=4)} is "
+                f"{float(np.abs(self.model.pose_error(move.end[:self.model.n], exc.chi)).max()):.4g} "
+                f"{self.unit} beyond that sample")
+            return self._refuse(goal, f"{kind}: the planned motion of {move.T:.3f} s fails the workspace/joint "
+                                      f"limit/singularity check at {exc}{where}")
+        if self.goal is not None and "reached_at" not in self.goal:
+            self._goal_event("cancelled", self.goal, f"replaced by {kind} {self.goal_count + 1}")
+        self.goal_count += 1
+        end = move.end[:self.model.n]
+        goal = dict(goal, goal=end.tolist(), move_time=move.T, goal_id=self.goal_count, kind=kind)
+        self.goal = goal
+        self.traj = move
+        self.t_origin_ns = start_stamp
+        self.last_path_ns = 0
+        why = (f"{kind} {self.goal_count} to {np.array2string(end, precision=5)} in {move.T:.3f} s "
+               f"(smallest singularity measure {report['min_margin']:.3f})")
+        self._goal_event("accepted", goal, why)
+        self._set_phase(RUNNING, why)
+        return True, f"{'stopping at' if kind == 'hold' else 'moving to'} {end.tolist()} in {move.T:.3f} s"
+
+    def _goal_reached(self, stamp: int, q, qd):
+        self.goal["reached_at"] = stamp
+        st = self._measure(q, qd)
+        err = ("" if st is None else
+               f"; measured {float(np.abs(self.model.pose_error(self.traj.end[:self.model.n], st.chi)).max()):.3g} "
+               f"{self.unit} away")
+        self._goal_event("reached", self.goal, f"the motion is over, holding the goal{err}")
+        self._set_phase(RUNNING, f"holding {self.goal['kind']} {self.goal['goal_id']}")
+
+    def _refuse(self, goal: dict, reason: str) -> tuple[bool, str]:
+        self.last_goal_refusal = reason
+        self._goal_event("refused", dict(goal, goal_id=None), reason)
+        return False, reason
+
+    def _goal_event(self, status: str, goal: dict, reason: str):
+        self.goal_counts[status] += 1
+        doc = {"goal_id": goal.get("goal_id"), "status": status, "reason": reason, "goal": goal.get("goal"),
+               "move_time": goal.get("move_time")}
+        line = f"goal{'' if doc['goal_id'] is None else ' ' + str(doc['goal_id'])} {status}: {reason}"
+        if status == "refused":       # rclpy: one severity per call site
+            self.get_logger().warning(line)
+        else:
+            self.get_logger().info(line)
+        self.goal_status_pub.publish(String(data=json.dumps(doc)))
+
     def _diag_name(self) -> str:
         return f"{self.get_namespace().strip('/')}/trajectory"
 
     def publish_diagnostics(self):
         st = self._state()
         self.state_pub.publish(trajectory_state.encode(st, self._diag_name()))
-        level = diag.OK if st.state in (RUNNING, "finished") else diag.WARN
+        level = diag.OK if st.state in trajectory_state.ENGAGED else diag.WARN
         level, msg, ages = with_inputs(level, f"{st.state}: {st.reason}", [self.js_watch, self.link.watch])
         values = {"state": st.state, "published": self.published, "rejected": self.rejected,
                   "approx_time_s": st.path_time, "duration_s": self.traj.duration,
                   "finished": st.state == "finished", "t0_ns": st.t0_ns, "pauses": st.pauses,
-                  "stood_s": st.stood_s, "scheduling": self.scheduling}
+                  "stood_s": st.stood_s, "scheduling": self.scheduling,
+                  **{f"goals_{k}": v for k, v in self.goal_counts.items()},
+                  "last_goal_refusal": self.last_goal_refusal}
         values.update(ages)
         values.update(self.ages.summary())
         status = diag.status(self._diag_name(), self.model.name, level, msg, values)
         self.diag_pub.publish(diag.diagnostics_msg(self, [status]))
+
+
+def euler_zyx_of_quaternion(x: float, y: float, z: float, w: float) -> tuple[float, float, float]:
+    """(lambda, mu, nu) of the Hexapod's ZYX angles (R = Rz(lambda) Ry(mu) Rx(nu),
+    robot_models.hexapod.kinematics) of the unit quaternion (x, y, z, w)."""
+    r00, r10 = 1 - 2 * (y * y + z * z), 2 * (x * y + w * z)
+    r20, r21, r22 = 2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)
+    return (math.atan2(r10, r00), math.atan2(-r20, math.hypot(r00, r10)), math.atan2(r21, r22))
 
 
 def main(args=None, default_robot: str = "fivebar") -> int:

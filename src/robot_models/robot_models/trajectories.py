@@ -121,10 +121,9 @@ class Trajectory:
             t = min(k * dt, self.duration)
             chi, chid, _ = self.sample(t)
             st = model.state_from_pose(chi, chid)
-            where = f"t = {t:.3f} s, pose {np.array2string(chi, precision=5)}"
 
-            def fail(why):
-                raise TrajectoryError(f"{where}: {why}", t, chi)
+            def fail(why):       # the sample's description only for a failure (formatting is slow)
+                raise TrajectoryError(f"t = {t:.3f} s, pose {np.array2string(chi, precision=5)}: {why}", t, chi)
             if not st.ok:
                 fail(st.reason)
             m = min(st.margins.values())

@@ -11,7 +11,8 @@ diagnostics (2 Hz), reliable and transient local (depth 1) like ``bridge_state``
               handshake, docs/INTERFACES.md) | running | paused (the bridge does not apply
               the commands: the path clock stands, the reference follows the measured
               pose) | rejoining (the move from the measured pose back onto the path) |
-              finished;
+              finished | goal (the motion to a goal given at run time) | at_goal (the
+              goal pose held at rest);
               ``reason``; ``t0_ns`` (stamp of the sample at which the path started, -1
               before); ``path_time`` (s, of the last reference published);
               ``pauses`` (since the start); ``stood_s`` (sample time the path clock stood
@@ -27,7 +28,9 @@ from dataclasses import dataclass, fields
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 
 TOPIC = "trajectory_state"
-STATES = ("waiting", "holding", "running", "paused", "rejoining", "finished")
+STATES = ("waiting", "holding", "running", "paused", "rejoining", "finished", "goal", "at_goal")
+#: the states in which the trajectory node drives the robot, the loop closed (level OK)
+ENGAGED = ("running", "finished", "goal", "at_goal")
 
 
 @dataclass(frozen=True)
@@ -46,7 +49,7 @@ class TrajectoryState:
 
 
 def encode(s: TrajectoryState, name: str) -> DiagnosticStatus:
-    level = DiagnosticStatus.OK if s.state in ("running", "finished") else DiagnosticStatus.WARN
+    level = DiagnosticStatus.OK if s.state in ENGAGED else DiagnosticStatus.WARN
     msg = DiagnosticStatus(level=level, name=name, message=f"{s.state}: {s.reason}")
     msg.values = [KeyValue(key=f.name, value=repr(getattr(s, f.name)) if f.type == "float" else
                            str(getattr(s, f.name))) for f in fields(s)]
