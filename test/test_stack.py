@@ -499,6 +499,8 @@ class Probe:
         self.node.create_subscription(String, "goal_status", lambda m: self._add(
             self.goal_status, json.loads(m.data)), bridge_state.qos())
         self.goal_pub = self.node.create_publisher(Float64MultiArray, "goal", 10)
+        from geometry_msgs.msg import PoseStamped
+        self.goal_pose_pub = self.node.create_publisher(PoseStamped, "goal_pose", 10)
         self.Float64MultiArray = Float64MultiArray
         self.Trigger = Trigger
         self.clients = {s: self.node.create_client(Trigger, s) for s in ("enable", "estop", "hold")}
@@ -551,12 +553,14 @@ class Probe:
     def trajectory(self):
         return self.traj[-1][1] if self.traj else None
 
-    def send_goal(self, values, status, timeout=30.0):
-        """Publish ``values`` on goal; the first goal_status after it with ``status``."""
-        self.wait(lambda: self.goal_pub.get_subscription_count() > 0, timeout, "the trajectory's goal subscription")
+    def send_goal(self, values, status, timeout=30.0, publisher=None):
+        """Publish ``values`` (a list: on goal; else the message, on ``publisher``); the
+        first goal_status after it with ``status``, and the index to look from."""
+        pub = publisher or self.goal_pub
+        self.wait(lambda: pub.get_subscription_count() > 0, timeout, f"the trajectory's {pub.topic} subscription")
         with self.lock:
             mark = len(self.goal_status)
-        self.goal_pub.publish(self.Float64MultiArray(data=[float(v) for v in values]))
+        pub.publish(self.Float64MultiArray(data=[float(v) for v in values]) if publisher is None else values)
         return self.goal_event(mark, status, timeout), mark
 
     def goal_event(self, mark, status, timeout=30.0):
@@ -936,15 +940,17 @@ def settled_pose(probe, samples=300):
     return probe.newest_pose(after=stamp + samples * 1_000_000)
 
 
-def friction_deadband(chi, kp=2530.0) -> float:
-    """The largest pose error at which computed torque (kp, the five-bar's gain) at rest
-    still loses to the plant's Coulomb friction: (kp Ms)^-1 J_A^-T fc, fc the larger of the
-    two directions' coefficients, in every sign combination, at pose ``chi``."""
-    m = load_description("fivebar").model
-    st = m.state_from_pose(np.asarray(chi, dtype=float), np.zeros(2))
+def friction_deadband(chi, robot="fivebar") -> np.ndarray:
+    """Per pose coordinate, the largest error at which computed torque (the description's
+    kp) at rest still loses to the plant's Coulomb friction: (kp Ms)^-1 J_A^-T fc, fc the
+    larger of the two directions' coefficients, over every combination of signs, at ``chi``."""
+    import itertools
+    desc = load_description(robot)
+    m, kp = desc.model, np.asarray(desc.gains_for("computed_torque")["kp"], dtype=float)
+    st = m.state_from_pose(np.asarray(chi, dtype=float), np.zeros(m.n))
     fc = np.maximum(m.params.fc_pos, m.params.fc_neg)
-    return max(float(np.abs(np.linalg.solve(kp * st.Ms, st.J_A_inv.T @ (np.array([a, b]) * fc))).max())
-               for a in (-1, 1) for b in (-1, 1))
+    return np.max([np.abs(np.linalg.solve(kp * st.Ms, st.J_A_inv.T @ (np.array(signs) * fc)))
+                   for signs in itertools.product((-1, 1), repeat=m.n)], axis=0)
 
 
 def test_goals_on_the_fivebar_are_refused_or_reached_and_hold_stops_a_moving_goal(tmp_path):
@@ -1003,8 +1009,8 @@ def test_goals_on_the_fivebar_are_refused_or_reached_and_hold_stops_a_moving_goa
     assert acc["goal"] == [0.03, 0.14] and 0 < acc["move_time"] < 2.0 and acc["goal_id"] == got["reached"]["goal_id"]
     # at rest the plant's Coulomb friction holds the robot wherever the law's pull is
     # weaker: the error left is within that deadband (0.62 mm here), and not zero
-    err = float(np.abs(got["at_goal"] - np.array([0.03, 0.14])).max())
-    assert err < friction_deadband([0.03, 0.14]), (err, got["at_goal"])
+    err = np.abs(got["at_goal"] - np.array([0.03, 0.14]))
+    assert np.all(err < friction_deadband([0.03, 0.14])), (err, got["at_goal"])
     ok, msg = got["hold"].success, got["hold"].message
     assert ok and msg.startswith("stopping at "), msg
     stop_at = np.array(got["hold_goal"]["goal"])
@@ -1013,8 +1019,47 @@ def test_goals_on_the_fivebar_are_refused_or_reached_and_hold_stops_a_moving_goa
     # and the braking takes a while: the robot was moving
     assert 0.0 < stop_at[0] < 0.02 and 0.125 < stop_at[1] < 0.135, stop_at
     assert got["hold_goal"]["move_time"] > 0.05, got["hold_goal"]
-    assert float(np.abs(got["stopped"] - stop_at).max()) < friction_deadband(stop_at), (got["stopped"], stop_at)
-    print(f"goal (0.03, 0.14) planned in {acc['move_time']:.3f} s, held {1e3 * err:.4f} mm from it "
-          f"(deadband {1e3 * friction_deadband([0.03, 0.14]):.3f} mm); "
+    assert np.all(np.abs(got["stopped"] - stop_at) < friction_deadband(stop_at)), (got["stopped"], stop_at)
+    print(f"goal (0.03, 0.14) planned in {acc['move_time']:.3f} s, held {1e3 * err} mm from it "
+          f"(deadband {1e3 * friction_deadband([0.03, 0.14])} mm); "
           f"hold stopped at {stop_at.tolist()} in {got['hold_goal']['move_time']:.3f} s; refusals: "
           + " | ".join(got[k]["reason"] for k in ("length", "outside", "short")))
+
+
+def test_a_goal_pose_reaches_the_hexapod_in_its_zyx_angles(tmp_path):
+    """Lockstep Hexapod holding its home pose: a geometry_msgs/PoseStamped on goal_pose
+    (position and a quaternion, as RViz sends it) becomes the pose vector (x, y, z and the
+    ZYX angles lambda, mu, nu of robot_models.hexapod), is planned within motion_limits,
+    reached and held within computed torque's friction deadband of it."""
+    from geometry_msgs.msg import PoseStamped
+
+    from pose_control.markers import quaternion
+    from robot_models.hexapod.kinematics import _rot_zyx
+
+    domain, home = 62, (0.0, 0.0, 0.42526299525972067, 0.0, 0.0, 0.0)
+    goal = np.array([0.005, -0.004, 0.43, 0.0, 0.02, -0.01])
+    probe, stack = holding_stack(tmp_path, domain, "hexapod", home)
+    msg = PoseStamped()
+    msg.header.frame_id = "base"
+    msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = goal[:3]
+    o = msg.pose.orientation
+    o.x, o.y, o.z, o.w = quaternion(_rot_zyx(*goal[3:]))
+    got = {}
+
+    def scenario():
+        wait_holding(probe, stack)
+        got["accepted"], mark = probe.send_goal(msg, "accepted", publisher=probe.goal_pose_pub)
+        got["reached"] = probe.goal_event(mark, "reached", 60)
+        _, got["at_goal"] = settled_pose(probe)
+
+    try:
+        probe.run(scenario)
+    finally:
+        probe.close()
+        codes = stack.stop()
+    assert set(codes.values()) == {0}, (codes, {n: stack.tail(n, 30) for n in stack.procs})
+    np.testing.assert_allclose(got["accepted"]["goal"], goal, atol=1e-12)
+    err = np.abs(got["at_goal"] - goal)
+    band = friction_deadband(goal, "hexapod")
+    print(f"Hexapod goal planned in {got['accepted']['move_time']:.3f} s; held {err} from it (deadband {band})")
+    assert np.all(err < band), (err, band)

@@ -157,6 +157,9 @@ class TrajectoryNode(Node):
         self.last_goal_refusal = ""
         self.unit = m.pose_units[0] if len(set(m.pose_units)) == 1 else "m or rad"    # of a pose distance
         self.start_chi = self.traj.sample(0.0)[0].copy()
+        if self.limits is not None:           # import and warm the planner and the check now, not at a goal
+            rest = np.concatenate((self.start_chi, np.zeros(2 * n)))
+            plan_goal(rest, self.start_chi, self.limits).validate(m)
         self.hold = np.zeros(3 * n)             # the start pose at rest
         self.hold[:n] = self.start_chi
         self.follow = np.zeros(3 * n)           # paused: the measured pose and velocity
