@@ -934,6 +934,16 @@ def wait_holding(probe, stack, state="finished"):
     probe.wait(lambda: probe.trajectory() and probe.trajectory().state == state, 120, f"trajectory {state}")
 
 
+def run_and_stop(probe, stack, scenario):
+    """The scenario with the probe spinning; then every node is stopped and must exit 0."""
+    try:
+        probe.run(scenario)
+    finally:
+        probe.close()
+        codes = stack.stop()
+    assert set(codes.values()) == {0}, (codes, {n: stack.tail(n, 30) for n in stack.procs})
+
+
 def settled_pose(probe, samples=300):
     """The measured pose ``samples`` samples after now (sample time, not wall time)."""
     stamp, _ = probe.newest_pose()
@@ -958,7 +968,8 @@ def test_goals_on_the_fivebar_are_refused_or_reached_and_hold_stops_a_moving_goa
     outside the workspace and one with too short a move time are refused with the reason,
     and the robot does not move; a reachable goal is accepted, reached and held (the
     measured pose within computed torque's Coulomb-friction deadband of it); a slow goal is stopped half way by the hold
-    service, where hold said it would stop."""
+    service, where hold said it would stop; a goal paused by an e-stop rejoins its motion
+    after enable and is reached."""
     domain, start = 61, (0.0, 0.127)
     probe, stack = holding_stack(tmp_path, domain, "fivebar", start)
     got = {}
@@ -991,14 +1002,20 @@ def test_goals_on_the_fivebar_are_refused_or_reached_and_hold_stops_a_moving_goa
         got["hold_reached"] = probe.goal_event(mark, "reached")
         got["hold_goal"] = hold
         _, got["stopped"] = settled_pose(probe)
+        # a pause during a goal's motion (e-stop, enable): the motion rejoins and is reached
+        _, mark = probe.send_goal([0.03, 0.14, 1.0], "accepted")
+        s0, _ = probe.newest_pose()
+        probe.newest_pose(after=s0 + 300_000_000)
+        with probe.lock:
+            t_mark = len(probe.traj)
+        assert probe.call("estop")
+        probe.wait(lambda: any(st.state == "paused" for _, st in probe.traj[t_mark:]), 10, "the goal paused")
+        assert probe.call("enable")
+        got["after_pause"] = probe.goal_event(mark, "reached", 60)
+        got["pause_states"] = [st.state for _, st in probe.traj[t_mark:]]
+        _, got["at_goal_after_pause"] = settled_pose(probe)
 
-    try:
-        probe.run(scenario)
-    finally:
-        probe.close()
-        codes = stack.stop()
-    logs = {n: stack.tail(n, 30) for n in stack.procs}
-    assert set(codes.values()) == {0}, (codes, logs)
+    run_and_stop(probe, stack, scenario)
     assert "goal has 1 values: expected 2 (the pose x, y)" in got["length"]["reason"], got["length"]
     assert got["outside"]["reason"].startswith("goal: the planned motion of "), got["outside"]
     assert "fails the workspace/joint limit/singularity check at t = " in got["outside"]["reason"]
@@ -1020,6 +1037,9 @@ def test_goals_on_the_fivebar_are_refused_or_reached_and_hold_stops_a_moving_goa
     assert 0.0 < stop_at[0] < 0.02 and 0.125 < stop_at[1] < 0.135, stop_at
     assert got["hold_goal"]["move_time"] > 0.05, got["hold_goal"]
     assert np.all(np.abs(got["stopped"] - stop_at) < friction_deadband(stop_at)), (got["stopped"], stop_at)
+    states = got["pause_states"]
+    assert states.index("paused") < states.index("rejoining") < states.index("at_goal"), states
+    assert np.all(np.abs(got["at_goal_after_pause"] - [0.03, 0.14]) < friction_deadband([0.03, 0.14]))
     print(f"goal (0.03, 0.14) planned in {acc['move_time']:.3f} s, held {1e3 * err} mm from it "
           f"(deadband {1e3 * friction_deadband([0.03, 0.14])} mm); "
           f"hold stopped at {stop_at.tolist()} in {got['hold_goal']['move_time']:.3f} s; refusals: "
@@ -1052,12 +1072,7 @@ def test_a_goal_pose_reaches_the_hexapod_in_its_zyx_angles(tmp_path):
         got["reached"] = probe.goal_event(mark, "reached", 60)
         _, got["at_goal"] = settled_pose(probe)
 
-    try:
-        probe.run(scenario)
-    finally:
-        probe.close()
-        codes = stack.stop()
-    assert set(codes.values()) == {0}, (codes, {n: stack.tail(n, 30) for n in stack.procs})
+    run_and_stop(probe, stack, scenario)
     np.testing.assert_allclose(got["accepted"]["goal"], goal, atol=1e-12)
     err = np.abs(got["at_goal"] - goal)
     band = friction_deadband(goal, "hexapod")
