@@ -967,8 +967,8 @@ def test_goals_on_the_fivebar_are_refused_or_reached_and_hold_stops_a_moving_goa
     """Lockstep five-bar holding its start (0, 0.127).  A goal of the wrong length, one
     outside the workspace and one with too short a move time are refused with the reason,
     and the robot does not move; a reachable goal is accepted, reached and held (the
-    measured pose within computed torque's Coulomb-friction deadband of it); a slow goal is stopped half way by the hold
-    service, where hold said it would stop; a goal paused by an e-stop rejoins its motion
+    measured pose within computed torque's Coulomb-friction deadband of it); a slow goal is
+    stopped half way by the hold service, where hold said it would stop; a goal paused by an e-stop rejoins its motion
     after enable and is reached."""
     domain, start = 61, (0.0, 0.127)
     probe, stack = holding_stack(tmp_path, domain, "fivebar", start)

@@ -16,4 +16,6 @@
 
 /fivebar/trajectory:
   ros__parameters:
+    # goals at run time (topic goal, service hold): their speed and acceleration limits are
+    # motion_limits of the robot description, robot_models/robots/fivebar.yaml
     max_start_error: 0.005      # m

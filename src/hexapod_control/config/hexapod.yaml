@@ -16,4 +16,6 @@
 
 /hexapod/trajectory:
   ros__parameters:
+    # goals at run time (topic goal, service hold): their speed and acceleration limits are
+    # motion_limits of the robot description, robot_models/robots/hexapod.yaml
     max_start_error: 0.005      # m or rad
