@@ -980,6 +980,7 @@ def test_goals_on_the_fivebar_are_refused_or_reached_and_hold_stops_a_moving_goa
         got["length"], _ = probe.send_goal([0.01], "refused")
         got["outside"], _ = probe.send_goal([0.0, 0.5], "refused")
         got["short"], _ = probe.send_goal([0.03, 0.14, 0.1], "refused")
+        got["nan"], _ = probe.send_goal([float("nan"), 0.14], "refused")
         _, after = settled_pose(probe)
         got["held"] = float(np.abs(after - before).max())
         got["state_after_refusals"] = probe.trajectory().state
@@ -1019,6 +1020,7 @@ def test_goals_on_the_fivebar_are_refused_or_reached_and_hold_stops_a_moving_goa
     assert "goal has 1 values: expected 2 (the pose x, y)" in got["length"]["reason"], got["length"]
     assert got["outside"]["reason"].startswith("goal: the planned motion of "), got["outside"]
     assert "fails the workspace/joint limit/singularity check at t = " in got["outside"]["reason"]
+    assert got["nan"]["reason"] == "goal: x not finite" and got["nan"]["goal"] == [None, 0.14], got["nan"]
     assert "too short: " in got["short"]["reason"] and "shortest within the limits is" in got["short"]["reason"]
     # refused goals leave the robot where it was: it holds its start (at rest, no command changed)
     assert got["held"] < 1e-6 and got["state_after_refusals"] == "finished", got

@@ -522,8 +522,11 @@ class TrajectoryNode(Node):
 
     def _goal_event(self, status: str, goal: dict, reason: str):
         self.goal_counts[status] += 1
-        doc = {"goal_id": goal.get("goal_id"), "status": status, "reason": reason, "goal": goal.get("goal"),
-               "move_time": goal.get("move_time")}
+        def finite(v):                    # a refused NaN is null in the JSON (NaN is not JSON)
+            return v if v is None or math.isfinite(v) else None
+        doc = {"goal_id": goal.get("goal_id"), "status": status, "reason": reason,
+               "goal": None if goal.get("goal") is None else [finite(v) for v in goal["goal"]],
+               "move_time": finite(goal.get("move_time"))}
         line = f"goal{'' if doc['goal_id'] is None else ' ' + str(doc['goal_id'])} {status}: {reason}"
         if status == "refused":       # rclpy: one severity per call site
             self.get_logger().warning(line)
