@@ -445,7 +445,7 @@ class Probe:
         from rclpy.node import Node
         from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
         from sensor_msgs.msg import JointState
-        from std_msgs.msg import Float64MultiArray
+        from std_msgs.msg import Float64MultiArray, String
         from std_srvs.srv import Trigger
 
         from ros_plumbing import bridge_state, trajectory_state
@@ -463,6 +463,7 @@ class Probe:
         self.traj = []          # (monotonic s, TrajectoryState)
         self.bridge = []        # (monotonic s, BridgeState)
         self.diag = []          # (header stamp ns, status name, level, message)
+        self.goal_status = []   # goal_status documents (dicts), in order
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20000, reliability=ReliabilityPolicy.RELIABLE
                          if reliable else ReliabilityPolicy.BEST_EFFORT)
         reader = JointStateReader(self.model.joint_names)
@@ -499,8 +500,14 @@ class Probe:
         self.node.create_subscription(DiagnosticStatus, bridge_state.TOPIC, lambda m: self._add(
             self.bridge, (time.monotonic(), bridge_state.decode(m)[0])), bridge_state.qos())
         self.node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 100)
+        self.node.create_subscription(String, "goal_status", lambda m: self._add(
+            self.goal_status, json.loads(m.data)), bridge_state.qos())
+        self.goal_pub = self.node.create_publisher(Float64MultiArray, "goal", 10)
+        from geometry_msgs.msg import PoseStamped
+        self.goal_pose_pub = self.node.create_publisher(PoseStamped, "goal_pose", 10)
+        self.Float64MultiArray = Float64MultiArray
         self.Trigger = Trigger
-        self.clients = {s: self.node.create_client(Trigger, s) for s in ("enable", "estop")}
+        self.clients = {s: self.node.create_client(Trigger, s) for s in ("enable", "estop", "hold")}
         self.executor = make_executor()
         self.executor.add_node(self.node)
 
@@ -550,20 +557,42 @@ class Probe:
     def trajectory(self):
         return self.traj[-1][1] if self.traj else None
 
+    def send_goal(self, values, status, timeout=30.0, publisher=None):
+        """Publish ``values`` (a list: on goal; else the message, on ``publisher``); the
+        first goal_status after it with ``status``, and the index to look from."""
+        pub = publisher or self.goal_pub
+        self.wait(lambda: pub.get_subscription_count() > 0, timeout, f"the trajectory's {pub.topic} subscription")
+        with self.lock:
+            mark = len(self.goal_status)
+        pub.publish(self.Float64MultiArray(data=[float(v) for v in values]) if publisher is None else values)
+        return self.goal_event(mark, status, timeout), mark
+
+    def goal_event(self, mark, status, timeout=30.0):
+        """The first goal_status document from index ``mark`` on with ``status``."""
+        return self.wait(lambda: next((d for d in self.goal_status[mark:] if d["status"] == status), None),
+                         timeout, f"goal_status {status}")
+
+    def newest_pose(self, after=-1):
+        """(stamp, pose) of the newest pose sample, once there is one stamped after ``after``."""
+        stamp = self.wait(lambda: self.pose and max(self.pose) > after and max(self.pose), 30, "a pose sample")
+        with self.lock:
+            return stamp, self.pose[stamp][:self.model.n].copy()
+
     def stamps(self):
         """Stamps of the controller_state samples received, in order."""
         with self.lock:
             return sorted(self.cstate)
 
 
-def start_stack(tmp_path, domain, mode, names, controller="computed_torque", duration=2.0, params=None):
+def start_stack(tmp_path, domain, mode, names, controller="computed_torque", duration=2.0, params=None,
+                robot="fivebar"):
     """The nodes ``names`` as processes of a bringup Stack (``stack.start(name)`` adds one)."""
     from stack_bringup.bringup import Stack
 
     p = {"controller": [f"controller:={controller}"], "trajectory": [f"trajectory.duration:={duration}"]}
     for k, v in (params or {}).items():
         p.setdefault(k, []).extend(v)
-    stack = Stack("fivebar", mode, p, env(domain), str(tmp_path))
+    stack = Stack(robot, mode, p, env(domain), str(tmp_path))
     for name in names:
         stack.start(name)
     _STARTED.extend(stack.procs.values())
@@ -572,9 +601,10 @@ def start_stack(tmp_path, domain, mode, names, controller="computed_torque", dur
 
 def wait_until_up(probe, stack, names, timeout=120):
     """Until each node in ``names`` is seen (its first message or diagnostics)."""
+    robot = stack.robot
     seen = {"bridge": lambda: probe.js, "trajectory": lambda: probe.traj,
-            "forward_kinematics": lambda: any(d[1] == "fivebar/forward_kinematics" for d in probe.diag),
-            "controller": lambda: any(d[1] == "fivebar/controller" for d in probe.diag)}
+            "forward_kinematics": lambda: any(d[1] == f"{robot}/forward_kinematics" for d in probe.diag),
+            "controller": lambda: any(d[1] == f"{robot}/controller" for d in probe.diag)}
     for name in names:
         probe.wait(lambda: seen[name]() or stack.dead(), timeout, f"{name} up")
         assert not stack.dead(), {n: stack.tail(n) for n in stack.dead()}
@@ -886,3 +916,171 @@ def test_a_signal_to_the_process_group_stops_every_node_with_exit_code_0(sig, wh
     assert codes == [0, 0, 0, 0], (codes, outs)
     for m, out in outs.items():
         assert not any(w in out for w in ("Traceback", "terminate called", "Fatal Python")), (m, out)
+
+
+# ------------------------------------------------------------------ goals at run time
+NODES4 = ["bridge", "forward_kinematics", "trajectory", "controller"]
+
+
+def holding_stack(tmp_path, domain, robot, start):
+    """Lockstep stack whose path holds ``start`` (a point-to-point move onto itself), the
+    probe, and a wait until the trajectory has finished that path (it holds the pose)."""
+    pose = "[" + ", ".join(repr(float(v)) for v in start) + "]"
+    params = {"trajectory": ["trajectory.kind:=point_to_point", f"trajectory.start:={pose}",
+                             f"trajectory.goal:={pose}", "trajectory.move_time:=0.05"]}
+    probe = Probe(domain, reliable=True, robot=robot)
+    stack = start_stack(tmp_path, domain, "lockstep", NODES4, duration=0.05, params=params, robot=robot)
+    return probe, stack
+
+
+def wait_holding(probe, stack, state="finished"):
+    wait_until_up(probe, stack, NODES4)
+    probe.wait(lambda: probe.trajectory() and probe.trajectory().state == state, 120, f"trajectory {state}")
+
+
+def run_and_stop(probe, stack, scenario):
+    """The scenario with the probe spinning; then every node is stopped and must exit 0."""
+    try:
+        probe.run(scenario)
+    finally:
+        probe.close()
+        codes = stack.stop()
+    assert set(codes.values()) == {0}, (codes, {n: stack.tail(n, 30) for n in stack.procs})
+
+
+def settled_pose(probe, samples=300):
+    """The measured pose ``samples`` samples after now (sample time, not wall time)."""
+    stamp, _ = probe.newest_pose()
+    return probe.newest_pose(after=stamp + samples * 1_000_000)
+
+
+def friction_deadband(chi, robot="fivebar") -> np.ndarray:
+    """Per pose coordinate, the largest error at which computed torque (the description's
+    kp) at rest still loses to the plant's Coulomb friction: (kp Ms)^-1 J_A^-T fc, fc the
+    larger of the two directions' coefficients, over every combination of signs, at ``chi``."""
+    import itertools
+    desc = load_description(robot)
+    m, kp = desc.model, np.asarray(desc.gains_for("computed_torque")["kp"], dtype=float)
+    st = m.state_from_pose(np.asarray(chi, dtype=float), np.zeros(m.n))
+    fc = np.maximum(m.params.fc_pos, m.params.fc_neg)
+    return np.max([np.abs(np.linalg.solve(kp * st.Ms, st.J_A_inv.T @ (np.array(signs) * fc)))
+                   for signs in itertools.product((-1, 1), repeat=m.n)], axis=0)
+
+
+def test_goals_on_the_fivebar_are_refused_or_reached_and_hold_stops_a_moving_goal(tmp_path):
+    """Lockstep five-bar holding its start (0, 0.127).  A goal of the wrong length, one
+    outside the workspace and one with too short a move time are refused with the reason,
+    and the robot does not move; a reachable goal is accepted, reached and held (the
+    measured pose within computed torque's Coulomb-friction deadband of it); a slow goal is
+    stopped half way by the hold service, where hold said it would stop; a goal paused by an e-stop rejoins its motion
+    after enable and is reached."""
+    domain, start = 61, (0.0, 0.127)
+    probe, stack = holding_stack(tmp_path, domain, "fivebar", start)
+    got = {}
+
+    def scenario():
+        wait_holding(probe, stack)
+        _, before = settled_pose(probe, 10)
+        got["length"], _ = probe.send_goal([0.01], "refused")
+        got["outside"], _ = probe.send_goal([0.0, 0.5], "refused")
+        got["short"], _ = probe.send_goal([0.03, 0.14, 0.1], "refused")
+        got["nan"], _ = probe.send_goal([float("nan"), 0.14], "refused")
+        _, after = settled_pose(probe)
+        got["held"] = float(np.abs(after - before).max())
+        got["state_after_refusals"] = probe.trajectory().state
+        got["accepted"], mark = probe.send_goal([0.03, 0.14], "accepted")
+        got["reached"] = probe.goal_event(mark, "reached")
+        _, got["at_goal"] = settled_pose(probe)
+        got["state_at_goal"] = probe.wait(lambda: probe.trajectory().state == "at_goal" and "at_goal", 10,
+                                          "at_goal state")
+        # a slow goal, stopped half way (after 1 s of its 2 s, at its fastest) by hold
+        slow, mark = probe.send_goal([-0.01, 0.12, 2.0], "accepted")
+        s0, _ = probe.newest_pose()
+        probe.newest_pose(after=s0 + 1_000_000_000)
+        with probe.lock:
+            mark = len(probe.goal_status)
+        fut = probe.clients["hold"].call_async(probe.Trigger.Request())
+        probe.wait(fut.done, 10, "the hold service's answer")
+        got["hold"] = fut.result()
+        got["cancelled"] = probe.goal_event(mark, "cancelled")
+        hold = probe.goal_event(mark, "accepted", 10)
+        got["hold_reached"] = probe.goal_event(mark, "reached")
+        got["hold_goal"] = hold
+        _, got["stopped"] = settled_pose(probe)
+        # a pause during a goal's motion (e-stop, enable): the motion rejoins and is reached
+        _, mark = probe.send_goal([0.03, 0.14, 1.0], "accepted")
+        s0, _ = probe.newest_pose()
+        probe.newest_pose(after=s0 + 300_000_000)
+        with probe.lock:
+            t_mark = len(probe.traj)
+        assert probe.call("estop")
+        probe.wait(lambda: any(st.state == "paused" for _, st in probe.traj[t_mark:]), 10, "the goal paused")
+        assert probe.call("enable")
+        got["after_pause"] = probe.goal_event(mark, "reached", 60)
+        got["pause_states"] = [st.state for _, st in probe.traj[t_mark:]]
+        _, got["at_goal_after_pause"] = settled_pose(probe)
+
+    run_and_stop(probe, stack, scenario)
+    assert "goal has 1 values: expected 2 (the pose x, y)" in got["length"]["reason"], got["length"]
+    assert got["outside"]["reason"].startswith("goal: the planned motion of "), got["outside"]
+    assert "fails the workspace/joint limit/singularity check at t = " in got["outside"]["reason"]
+    assert got["nan"]["reason"] == "goal: x not finite" and got["nan"]["goal"] == [None, 0.14], got["nan"]
+    assert "too short: " in got["short"]["reason"] and "shortest within the limits is" in got["short"]["reason"]
+    # refused goals leave the robot where it was: it holds its start (at rest, no command changed)
+    assert got["held"] < 1e-6 and got["state_after_refusals"] == "finished", got
+    acc = got["accepted"]
+    assert acc["goal"] == [0.03, 0.14] and 0 < acc["move_time"] < 2.0 and acc["goal_id"] == got["reached"]["goal_id"]
+    # at rest the plant's Coulomb friction holds the robot wherever the law's pull is
+    # weaker: the error left is within that deadband (0.62 mm here), and not zero
+    err = np.abs(got["at_goal"] - np.array([0.03, 0.14]))
+    assert np.all(err < friction_deadband([0.03, 0.14])), (err, got["at_goal"])
+    ok, msg = got["hold"].success, got["hold"].message
+    assert ok and msg.startswith("stopping at "), msg
+    stop_at = np.array(got["hold_goal"]["goal"])
+    assert got["cancelled"]["goal_id"] == got["hold_goal"]["goal_id"] - 1
+    # the stop is on the way, near the middle (it brakes from the fastest point of the move),
+    # and the braking takes a while: the robot was moving
+    assert 0.0 < stop_at[0] < 0.02 and 0.125 < stop_at[1] < 0.135, stop_at
+    assert got["hold_goal"]["move_time"] > 0.05, got["hold_goal"]
+    assert np.all(np.abs(got["stopped"] - stop_at) < friction_deadband(stop_at)), (got["stopped"], stop_at)
+    states = got["pause_states"]
+    assert states.index("paused") < states.index("rejoining") < states.index("at_goal"), states
+    assert np.all(np.abs(got["at_goal_after_pause"] - [0.03, 0.14]) < friction_deadband([0.03, 0.14]))
+    print(f"goal (0.03, 0.14) planned in {acc['move_time']:.3f} s, held {1e3 * err} mm from it "
+          f"(deadband {1e3 * friction_deadband([0.03, 0.14])} mm); "
+          f"hold stopped at {stop_at.tolist()} in {got['hold_goal']['move_time']:.3f} s; refusals: "
+          + " | ".join(got[k]["reason"] for k in ("length", "outside", "short")))
+
+
+def test_a_goal_pose_reaches_the_hexapod_in_its_zyx_angles(tmp_path):
+    """Lockstep Hexapod holding its home pose: a geometry_msgs/PoseStamped on goal_pose
+    (position and a quaternion, as RViz sends it) becomes the pose vector (x, y, z and the
+    ZYX angles lambda, mu, nu of robot_models.hexapod), is planned within motion_limits,
+    reached and held within computed torque's friction deadband of it."""
+    from geometry_msgs.msg import PoseStamped
+
+    from pose_control.markers import quaternion
+    from robot_models.hexapod.kinematics import _rot_zyx
+
+    domain, home = 62, (0.0, 0.0, 0.42526299525972067, 0.0, 0.0, 0.0)
+    goal = np.array([0.005, -0.004, 0.43, 0.0, 0.02, -0.01])
+    probe, stack = holding_stack(tmp_path, domain, "hexapod", home)
+    msg = PoseStamped()
+    msg.header.frame_id = "base"
+    msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = goal[:3]
+    o = msg.pose.orientation
+    o.x, o.y, o.z, o.w = quaternion(_rot_zyx(*goal[3:]))
+    got = {}
+
+    def scenario():
+        wait_holding(probe, stack)
+        got["accepted"], mark = probe.send_goal(msg, "accepted", publisher=probe.goal_pose_pub)
+        got["reached"] = probe.goal_event(mark, "reached", 60)
+        _, got["at_goal"] = settled_pose(probe)
+
+    run_and_stop(probe, stack, scenario)
+    np.testing.assert_allclose(got["accepted"]["goal"], goal, atol=1e-12)
+    err = np.abs(got["at_goal"] - goal)
+    band = friction_deadband(goal, "hexapod")
+    print(f"Hexapod goal planned in {got['accepted']['move_time']:.3f} s; held {err} from it (deadband {band})")
+    assert np.all(err < band), (err, band)
