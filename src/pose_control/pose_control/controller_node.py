@@ -20,7 +20,23 @@ Parameters: ``controller`` (the law), ``gains.*`` overriding the robot descripti
 gains (empty = the description's; the node then sets it to the value the law uses, so
 that ``ros2 param get`` shows it), ``apply_effort_limit`` (saturate to the actuators'
 limits, flagged in controller_state and counted).  Service ``reset`` (std_srvs/Trigger)
-clears the integral / adaptive estimate.
+clears the integral / adaptive estimate of the law in use.
+
+``controller`` and ``gains.*`` are live (:data:`LIVE_PARAMETERS`; the others are read at
+start-up only, ros_plumbing.parameters): a change, one parameter or several in one
+``set_parameters_atomically``, is completed (a new law brings the description's gains
+of that law for every ``gains.*`` the change does not give; an empty ``gains.*`` is the
+description's value; the gains a law does not have become empty), then validated as a
+whole by building the new law exactly as at start-up; an error refuses it with the
+reason naming the parameter (``gains.kp: must be positive definite ...``) and nothing
+changes.  An accepted change waits for the next sample: the law object is swapped at
+the start of the next step, on the executor thread that runs the steps (never inside
+one), with the internal state of robot_models.control.live (a switched-to law starts
+from its initial state: PID's integral zero, the adaptive estimate at theta0; new gains
+of the same law keep it).  It is logged (old -> new, the sample stamp it took effect
+at), counted in /diagnostics (``parameter_changes_applied`` / ``_refused``,
+``last_parameter_change``: "gains.kp at the sample stamped <ns> ns") and the
+controller_state layout follows the law's internal state.
 """
 from __future__ import annotations
 
@@ -29,6 +45,7 @@ if __name__ == "__main__":     # a process of its own: a stop signal from now on
     stop_signals.install()
 
 import time
+from array import array
 
 import numpy as np
 from rclpy.node import Node
@@ -37,7 +54,9 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from robot_models.base import ConfigError
-from robot_models.control import CONTROLLER_ORDER, Reference, make_controller
+from robot_models.control import CONTROLLER_ORDER, Reference, check_controller_name, make_controller
+from robot_models.control.controllers import CONTROLLERS
+from robot_models.control.live import LiveLaw
 
 from ros_plumbing import diagnostics as diag
 from ros_plumbing import parameters as params
@@ -49,7 +68,32 @@ from ros_plumbing.node_main import NodeConfigError, run, stream_qos
 GAIN_KEYS = ("kp", "kv", "ki", "integral_limit", "lambda", "kd", "gamma", "theta0")
 
 
+def _array(value) -> list[float]:
+    """A gains.* parameter value as a list (unset: empty)."""
+    return [float(x) for x in (value if value is not None else [])]
+
+
+def gain_parameter(key: str, value) -> Parameter:
+    """The parameter ``gains.<key>`` showing ``value`` (None: empty)."""
+    return Parameter(f"gains.{key}", Parameter.Type.DOUBLE_ARRAY,
+                     [] if value is None else [float(x) for x in np.atleast_1d(value)])
+
+
+def gain_reason(name: str, exc: ConfigError) -> str:
+    """A law's ConfigError as the parameter it is about: "controllers.pd.kp: ..." is
+    "gains.kp: ...", "controllers.pd: ..." is "gains of pd: ..."."""
+    msg = str(exc)
+    if msg.startswith(f"controllers.{name}."):
+        return "gains." + msg[len(f"controllers.{name}."):]
+    if msg.startswith(f"controllers.{name}: "):
+        return f"gains of {name}: " + msg[len(f"controllers.{name}: "):]
+    return msg
+
+
 class ControllerNode(Node):
+    #: applied while running (the others: ros_plumbing.parameters.start_up_only_reason)
+    LIVE_PARAMETERS = ("controller",) + tuple(f"gains.{k}" for k in GAIN_KEYS)
+
     def __init__(self, default_robot: str = "fivebar"):
         super().__init__("controller")
         self.desc = params.declare_robot(self, default_robot)
@@ -59,43 +103,35 @@ class ControllerNode(Node):
         self.scheduling = "normal"
         name = params.declare(self, "controller", "computed_torque", "Pose-space control law.",
                               choices=CONTROLLER_ORDER)
-        gains = self.desc.gains_for(name) if name in self.desc.gains else {}
-        unset = []
         for key in GAIN_KEYS:
-            v = params.declare_array(self, f"gains.{key}", f"Gain {key} of the law (diagonal or scalar).")
-            if v:
-                gains[key] = v[0] if len(v) == 1 else v
-            else:
-                unset.append(key)
+            params.declare_array(self, f"gains.{key}", f"Gain {key} of the law (diagonal or scalar); "
+                                 "settable while running.")
+        unset = [k for k in GAIN_KEYS if not _array(self.get_parameter_or(f"gains.{k}").value)]
+        gains = self._law_gains(name, {})
         limit = params.declare(self, "apply_effort_limit", True, "Saturate the effort to the actuators' "
                                "effort_limit (flagged and counted); the bridge limits it again.")
         self.dt_nominal = params.declare(self, "dt", 0.001, "Nominal sample period (s), used when two "
                                          "consecutive stamps do not give it.", lo=1e-5, hi=0.1)
         self.input_timeout = params.declare_input_timeout(self)
+        effort_limit = self.desc.chain.effort_limit if (limit and self.desc.chain is not None) else None
         try:
-            self.ctrl = make_controller(name, m, gains, self.desc.chain.effort_limit
-                                        if (limit and self.desc.chain is not None) else None)
+            self.live = LiveLaw(make_controller(name, m, gains, effort_limit), effort_limit)
         except ConfigError as exc:
             raise NodeConfigError(f"gains of {name}: {exc}") from None
-        # an empty gains.* shows the value the law uses (ros2 param get), where the law has that gain
-        self.set_parameters([Parameter(f"gains.{k}", value=[float(x) for x in np.atleast_1d(self.ctrl.gains[k])])
-                             for k in unset if k in self.ctrl.gains])
-        internal = self.ctrl.internal_state()
-        self.internal_names = [f"{k}[{i}]" for k, v in internal.items() for i in range(len(v))]
-        if name == "adaptive":
-            self.internal_names = [f"theta_hat_{t}" for t in m.theta_names]
+        # an empty gains.* shows the value the law uses (ros2 param get), where the law has that gain,
+        # and is empty where it has none (as after a switch of the law)
+        self.set_parameters([gain_parameter(k, self.ctrl.gains.get(k)) for k in unset])
         self.pose_codec = pose_codec(m)
         self.desired_codec = desired_codec(m.pose_names, m.pose_units)
         self.effort_codec = effort_codec(m.joint_names, m.effort_units)
-        self.state_codec = controller_state_codec(m, self.internal_names)
-        n = m.n
-        self.state_payload = np.zeros(5 * n + len(self.internal_names))
+        self._state_layout()
         self.pose = None          # (stamp, payload)
         self.desired = {}         # stamp -> payload, the last few references
         self.last_stamp = None
         self.last_command = None
         self.counts = {"commands": 0, "refused": 0, "rejected_inputs": 0, "unmatched": 0, "saturated": 0,
-                       "frozen_steps": 0}
+                       "frozen_steps": 0, "parameter_changes_applied": 0, "parameter_changes_refused": 0}
+        self.last_parameter_change = ""
         self.frozen_why = "no bridge_state received yet"     # why the law does not adapt ('' adapting)
         self.last_reason = ""
         self.compute_us = RollingStats()
@@ -121,16 +157,103 @@ class ControllerNode(Node):
         self._warm_up()
         self.get_logger().info(f"{name} controller for {m.name}, gains {self.ctrl.gains}")
 
-    def _warm_up(self):
-        """Run the law once at home so that JIT compilation happens before the first sample."""
+    @property
+    def ctrl(self):
+        """The law in use (swapped only at a sample boundary: :meth:`step`)."""
+        return self.live.ctrl
+
+    def _state_layout(self):
+        """controller_state's labels and buffer for the law in use (its internal state)."""
+        m = self.model
+        internal = self.ctrl.internal_state()
+        self.internal_names = [f"{k}[{i}]" for k, v in internal.items() for i in range(len(v))]
+        if self.ctrl.name == "adaptive":
+            self.internal_names = [f"theta_hat_{t}" for t in m.theta_names]
+        self.state_codec = controller_state_codec(m, self.internal_names)
+        self.state_payload = np.zeros(5 * m.n + len(self.internal_names))
+
+    def _warm_up(self, ctrl=None):
+        """Run the law once at home so that JIT compilation happens before its first sample."""
+        ctrl = self.ctrl if ctrl is None else ctrl
         m = self.model
         home = m.state_from_joints(m.home(), np.zeros(m.n))
+        ctrl.adapt = False           # until the bridge is known to apply the commands
         if home.ok:
             st = m.state_at(home.rho.copy(), np.zeros(m.n), chi=home.chi.copy())
             z = np.zeros(m.n)
-            self.ctrl.compute(st, Reference(home.chi.copy(), z, z), self.dt_nominal)
-        self.ctrl.reset()
-        self.ctrl.adapt = False      # until the bridge is known to apply the commands
+            ctrl.compute(st, Reference(home.chi.copy(), z, z), self.dt_nominal)
+        ctrl.reset()
+
+    # ------------------------------------------------------- live parameters
+    def _law_gains(self, name: str, given: dict) -> dict:
+        """The gains of law ``name``: the description's, overridden by every non-empty
+        gains.* (``given``: the values of a change, else the parameters')."""
+        gains = self.desc.gains_for(name) if name in self.desc.gains else {}
+        for key in GAIN_KEYS:
+            p = f"gains.{key}"
+            v = _array(given[p] if p in given else self.get_parameter_or(p).value)
+            if v:
+                gains[key] = v[0] if len(v) == 1 else v
+        return gains
+
+    def complete_live_change(self, changes):
+        """rclpy's pre-set callback (ros_plumbing.parameters.refuse_live_changes): a new law
+        brings the description's value of every gains.* the change does not give (empty
+        where the description has none), an empty gains.* becomes the description's value,
+        so that the parameters show the gains in use."""
+        given = {p.name: p for p in changes}
+        name = given["controller"].value if "controller" in given else self.get_parameter("controller").value
+        if name not in CONTROLLER_ORDER or not all(isinstance(p.value, (list, tuple, array, type(None)))
+                                                   for p in changes if p.name.startswith("gains.")):
+            return changes           # refused as it is: check_live_change or rclpy's type check names it
+        switching = name != self.get_parameter("controller").value
+        base = self.desc.gains.get(name, {})
+        done = []
+        for p in changes:
+            key = p.name[len("gains."):] if p.name.startswith("gains.") else None
+            done.append(gain_parameter(key, base.get(key)) if key and not _array(p.value) else p)
+        if switching:
+            done += [gain_parameter(k, base.get(k)) for k in GAIN_KEYS if f"gains.{k}" not in given]
+        return done
+
+    def check_live_change(self, changes) -> str:
+        """rclpy's set callback (refuse_live_changes): build the law of the changed
+        parameters as at start-up; '' and the law waits for the next sample, else the
+        reason (counted; the parameters keep their values)."""
+        given = {p.name: p.value for p in changes}
+        name = given.get("controller", self.get_parameter("controller").value)
+        try:
+            check_controller_name(name)
+            gains = self._law_gains(name, given)
+            taken = CONTROLLERS[name].required_gains + CONTROLLERS[name].optional_gains
+            for key in GAIN_KEYS:
+                if key in gains and key not in taken:
+                    raise ConfigError(f"gains.{key}: {name} has no gain {key} (its gains: {', '.join(taken)})")
+            new = self.live.prepare(name, gains)
+            if not np.all(np.isfinite(new.K)):
+                raise ConfigError(f"gains of {name}: a derived gain is not finite")
+            self._warm_up(new)
+        except ConfigError as exc:
+            self.counts["parameter_changes_refused"] += 1
+            reason = gain_reason(name, exc)
+            self.get_logger().warning(f"parameter change refused: {reason}")
+            return reason
+        old = {p.name: self.get_parameter_or(p.name).value for p in changes}
+        what = ", ".join(f"{k}: {_show(old[k])} -> {_show(v)}" for k, v in given.items() if _show(old[k]) != _show(v))
+        self.live.request(new, what or "no change of value")
+        return ""
+
+    def _apply_pending(self, stamp: int) -> None:
+        """At a sample boundary (the start of a step): the accepted change takes over."""
+        swapped = self.live.swap()
+        if swapped is None:
+            return
+        old, what = swapped
+        self.counts["parameter_changes_applied"] += len(what)
+        self._state_layout()
+        self.last_parameter_change = f"{'; '.join(what)} at the sample stamped {stamp} ns"
+        self.get_logger().info(f"parameter change in use from the sample stamped {stamp} ns: {'; '.join(what)}"
+                               f" ({old.name} -> {self.ctrl.name}, gains {self.ctrl.gains})")
 
     # ------------------------------------------------------------------ inputs
     def on_pose(self, raw):
@@ -191,6 +314,8 @@ class ControllerNode(Node):
         if self.link.state is None:
             self._say(f"no command for sample {ps} ns: no bridge_state received yet")
             return
+        if self.live.pending is not None:
+            self._apply_pending(ps)
         t0 = time.perf_counter_ns()
         engaged, why = self.link.engaged(ps)
         if not engaged or not self.ctrl.adapt:
@@ -262,9 +387,17 @@ class ControllerNode(Node):
         values["compute_us"] = self.compute_us.summary()
         values.update(self.ages.summary())
         values["controller"] = self.ctrl.name
+        values["last_parameter_change"] = self.last_parameter_change or "none"
         values["scheduling"] = self.scheduling
         st = diag.status(f"{self.get_namespace().strip('/')}/controller", self.model.name, level, msg, values)
         self.diag_pub.publish(diag.diagnostics_msg(self, [st]))
+
+
+def _show(value) -> str:
+    """A parameter value for the log: a gain as its list, a name as it is."""
+    if value is None:
+        return "[]"
+    return value if isinstance(value, str) else str([float(x) for x in value])
 
 
 def main(args=None, default_robot: str = "fivebar") -> int:

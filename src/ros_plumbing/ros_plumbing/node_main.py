@@ -179,7 +179,8 @@ def run(node_factory, args=None) -> int:
     try:
         node = node_factory()
         from .parameters import refuse_live_changes     # parameters imports this module
-        refuse_live_changes(node, getattr(node, "LIVE_PARAMETERS", ()))
+        refuse_live_changes(node, getattr(node, "LIVE_PARAMETERS", ()), getattr(node, "check_live_change", None),
+                            getattr(node, "complete_live_change", None))
         _apply_realtime_priority(node)
         executor = make_executor()       # its threads inherit the scheduling of this one
         executor.add_node(node)

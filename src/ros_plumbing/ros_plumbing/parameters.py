@@ -5,11 +5,14 @@ read-only flag, and returns its validated value; every error is a
 :class:`~ros_plumbing.node_main.NodeConfigError` that names the parameter, so a bad
 value stops the node at start-up with exit code 2 (node_main.run).
 
-Every parameter of the stack's nodes is read at start-up only: :func:`refuse_live_changes`
-(installed by node_main.run once the node is built) answers every later change, e.g.
-``ros2 param set``, unsuccessful with :func:`start_up_only_reason`, so that no change
-"succeeds" without effect.  The parameters a node names in its ``LIVE_PARAMETERS``
-(none yet) stay settable.  Those that can never change in a running node (robot, mode,
+A parameter is read at start-up only unless its node applies it live:
+:func:`refuse_live_changes` (installed by node_main.run once the node is built) answers
+every later change of another parameter, e.g. ``ros2 param set``, unsuccessful with
+:func:`start_up_only_reason`, so that no change "succeeds" without effect.  The
+parameters a node names in its ``LIVE_PARAMETERS`` stay settable, judged as a whole by the
+node's ``check_live_change`` and completed by its ``complete_live_change`` (both
+optional: :func:`refuse_live_changes`); the controller's gains and law are
+(pose_control.controller_node).  Those that can never change in a running node (robot, mode,
 QoS, scheduling; every bridge parameter) are also declared read-only.
 """
 from __future__ import annotations
@@ -132,17 +135,30 @@ def start_up_only_reason(name: str) -> str:
     return f"parameter {name} is read at start-up only: restart the node to change it"
 
 
-def refuse_live_changes(node: Node, live=()) -> None:
+def refuse_live_changes(node: Node, live=(), check=None, complete=None) -> None:
     """From now on, refuse every change of a parameter of ``node`` not in ``live``
     (``ros2 param set`` answers "Setting parameter failed: <reason>"), with
     :func:`start_up_only_reason`.  Install it after the node declared its parameters:
-    rclpy runs the callback on declarations too."""
+    rclpy runs the callback on declarations too.
+
+    A change of live parameters only (one parameter, or several in one
+    ``set_parameters_atomically``) is then judged as a whole by ``check(changes) -> str``
+    when given: '' accepts it (the node has taken it over: it must apply it), anything
+    else is the reason it is refused, and no parameter of it is set.  ``complete(changes)
+    -> changes``, when given, first completes a change of live parameters with the others
+    it implies (rclpy's pre-set callback; e.g. a new law brings its own gains), so that the
+    parameters keep showing the values in use; it is not called for a change that names a
+    start-up-only parameter, which is refused as it is."""
     live = frozenset(live)
 
-    def check(changes) -> SetParametersResult:
-        for p in changes:
-            if p.name not in live:
-                return SetParametersResult(successful=False, reason=start_up_only_reason(p.name))
-        return SetParametersResult(successful=True)
+    def start_up_only(changes) -> str:
+        return next((start_up_only_reason(p.name) for p in changes if p.name not in live), "")
 
-    node.add_on_set_parameters_callback(check)
+    def check_all(changes) -> SetParametersResult:
+        why = start_up_only(changes) or (check(changes) if check is not None else "")
+        return SetParametersResult(successful=not why, reason=why)
+
+    if complete is not None:
+        node.add_pre_set_parameters_callback(lambda changes: changes if start_up_only(changes)
+                                             else complete(changes))
+    node.add_on_set_parameters_callback(check_all)
