@@ -17,11 +17,13 @@ from pose_control.controller_node import ControllerNode  # noqa: E402
 from pose_control.forward_kinematics_node import ForwardKinematicsNode  # noqa: E402
 from ros_plumbing.messages import effort_codec, joint_state  # noqa: E402
 from ros_plumbing.node_main import NodeConfigError, make_executor, stream_qos  # noqa: E402
+from ros_plumbing.parameters import refuse_live_changes  # noqa: E402
 from pose_control.trajectory_node import TrajectoryNode  # noqa: E402
 from ros_plumbing import bridge_state  # noqa: E402
 from robot_models.description import load_description  # noqa: E402
 from robot_models.simulate import build_run  # noqa: E402
 from robot_models.simulation import Plant, run_closed_loop  # noqa: E402
+from robot_models.simulation.live_loop import run_with_changes  # noqa: E402
 from robot_models.simulation.signal_chain import EncoderDecoder, VelocityEstimator  # noqa: E402
 
 DESC = load_description("fivebar")
@@ -59,20 +61,26 @@ def ros():
     rclpy.try_shutdown()
 
 
-@pytest.mark.parametrize("controller", ["computed_torque", "adaptive", "pd_precompensation"])
-def test_ros_nodes_reproduce_the_inprocess_simulation(ros, controller):
-    duration = 0.3
+def _lockstep(controller, duration, between=None, ctrl_params=()):
+    """The three nodes and a lockstep stand-in for the bridge in this process: the applied
+    efforts (N, n) and the controller node.  ``between(k, node)`` runs in the bridge's
+    thread after the command of sample k - 1 came back and before sample k is published
+    (the controller node is idle then: it waits for sample k)."""
     nodes = []
-    for cls, extra in ((TrajectoryNode, {}), (ForwardKinematicsNode, {}), (ControllerNode, {"controller": controller})):
+    for cls, extra in ((TrajectoryNode, {}), (ForwardKinematicsNode, {}),
+                       (ControllerNode, {"controller": controller, **dict(ctrl_params)})):
         ov = [Parameter("mode", value="lockstep")] + [Parameter(k, value=v) for k, v in extra.items()]
         node = _with_overrides(cls, ov)
         nodes.append(node)
+    ctrl_node = nodes[-1]
+    refuse_live_changes(ctrl_node, ctrl_node.LIVE_PARAMETERS, ctrl_node.check_live_change,
+                        ctrl_node.complete_live_change)          # as node_main.run does
     bridge = LockstepBridge()
     ex = make_executor()
     for n in nodes + [bridge]:
         ex.add_node(n)
     model, chain = DESC.model, DESC.chain
-    ctrl, traj, kw = build_run(DESC, controller, duration, True, 0)
+    kw = build_run(DESC, controller, duration, True, 0)[2]
     result = {}
     done = Future()
 
@@ -86,6 +94,8 @@ def test_ros_nodes_reproduce_the_inprocess_simulation(ros, controller):
             taus = []
             # sample k is repeated until its command comes back (discovery at k = 0)
             for k in range(int(round(duration / kw["dt"])) + 1):
+                if between is not None:
+                    between(k, ctrl_node)
                 q = dec.update(chain.joint_to_counts(plant.q, model.home()))
                 qd = vel.update(q)
                 stamp = k * 1_000_000
@@ -109,12 +119,106 @@ def test_ros_nodes_reproduce_the_inprocess_simulation(ros, controller):
     worker.start()
     ex.spin_until_future_complete(done, timeout_sec=120)
     worker.join(5)
-    for n in nodes + [bridge]:
+    for n in nodes[:-1] + [bridge]:
         n.destroy_node()
     if "error" in result:
+        ctrl_node.destroy_node()
         raise result["error"]
-    ref = run_closed_loop(model, ctrl, traj, **kw)
-    np.testing.assert_allclose(result["taus"], ref.tau_applied, rtol=0, atol=1e-12)
+    return result["taus"], ctrl_node
+
+
+@pytest.mark.parametrize("controller", ["computed_torque", "adaptive", "pd_precompensation"])
+def test_ros_nodes_reproduce_the_inprocess_simulation(ros, controller):
+    duration = 0.3
+    taus, node = _lockstep(controller, duration)
+    node.destroy_node()
+    ctrl, traj, kw = build_run(DESC, controller, duration, True, 0)
+    ref = run_closed_loop(DESC.model, ctrl, traj, **kw)
+    np.testing.assert_allclose(taus, ref.tau_applied, rtol=0, atol=1e-12)
+
+
+def _gains(node):
+    return {k: node.get_parameter_or(k).value for k in node.LIVE_PARAMETERS}
+
+
+def test_a_gain_change_and_a_law_switch_take_effect_at_the_next_sample(ros):
+    """gains.kp of computed_torque set before sample 100, the law switched to pid (an atomic
+    change with its kp) before sample 200: the node's efforts are the in-process loop's
+    with the same changes at the same samples (robot_models.simulation.live_loop), and not
+    the loop's with the change one sample earlier or later."""
+    duration = 0.3
+    kp = [1500.0, 1800.0]
+    pid = dict(DESC.gains_for("pid"), kp=[600.0, 600.0])
+    seen = {}
+
+    def between(k, node):
+        if k == 100:
+            assert node.set_parameters([Parameter("gains.kp", value=kp)])[0].successful
+            seen["pending"] = (node.ctrl.gains["kp"], node.get_parameter("gains.kp").value)
+        elif k == 200:
+            res = node.set_parameters_atomically([Parameter("controller", value="pid"),
+                                                  Parameter("gains.kp", value=[600.0, 600.0])])
+            assert res.successful, res.reason
+        elif k == 150:
+            seen["at_150"] = node.last_parameter_change
+
+    taus, node = _lockstep("computed_torque", duration, between)
+    try:
+        # accepted: the parameter shows it at once, the law in use is still the old one
+        assert seen["pending"][0] == [2530, 2530] and list(seen["pending"][1]) == kp
+        assert seen["at_150"].endswith("at the sample stamped 100000000 ns"), seen["at_150"]
+        assert seen["at_150"].startswith("gains.kp: [2530.0, 2530.0] -> [1500.0, 1800.0]")
+        assert node.ctrl.name == "pid" and node.counts["parameter_changes_applied"] == 2
+        values = _gains(node)
+        assert values["controller"] == "pid" and list(values["gains.kp"]) == [600.0, 600.0]
+        assert list(values["gains.ki"]) == [13.0, 13.0] and list(values["gains.integral_limit"]) == [0.02, 0.02]
+        assert node.internal_names == ["integral[0]", "integral[1]"] and len(node.state_payload) == 12
+    finally:
+        node.destroy_node()
+    ct = dict(DESC.gains_for("computed_torque"), kp=kp)
+
+    def loop(k1, k2):
+        ctrl, traj, kw = build_run(DESC, "computed_torque", duration, True, 0)
+        return run_with_changes(DESC, ctrl, traj, kw, {k1: ("computed_torque", ct), k2: ("pid", pid)})["tau_applied"]
+
+    np.testing.assert_allclose(taus, loop(100, 200), rtol=0, atol=1e-12)
+    for k1, k2 in ((99, 200), (101, 200), (100, 199), (100, 201)):
+        assert np.abs(taus - loop(k1, k2)).max() > 1e-9, (k1, k2)
+
+
+def test_a_refused_change_leaves_the_law_and_the_parameters_as_they_were(ros):
+    node = _with_overrides(ControllerNode, [Parameter("controller", value="pid"), Parameter("mode", value="lockstep")])
+    try:
+        refuse_live_changes(node, node.LIVE_PARAMETERS, node.check_live_change, node.complete_live_change)
+        ctrl, K, gains, values = node.ctrl, node.ctrl.K.copy(), dict(node.ctrl.gains), _gains(node)
+        for change, reason in (
+                ([Parameter("gains.kp", value=[-1.0, 5.0])], "gains.kp: must be positive definite (smallest "
+                                                             "eigenvalue -1)"),
+                ([Parameter("gains.kv", value=[-13.0])], "gains.kv: must be positive definite (smallest "
+                                                          "eigenvalue -13)"),
+                ([Parameter("gains.ki", value=[1.0, 2.0, 3.0])], "gains.ki: expected a scalar, 2 diagonal "
+                                                                "entries or a 2x2 matrix, got shape (3,)"),
+                ([Parameter("controller", value="pdx")], "controller: unknown controller 'pdx'; choose one of "
+                                                          "['pd', 'pid', 'pd_precompensation', 'computed_torque', "
+                                                          "'adaptive', 'pd_plus', 'pd_compensation']"),
+                ([Parameter("gains.lambda", value=[70.0, 70.0])], "gains.lambda: pid has no gain lambda (its "
+                                                                  "gains: kp, kv, ki, integral_limit)"),
+                ([Parameter("gains.integral_limit", value=[0.0, 1.0])], "gains.integral_limit: expected 2 finite "
+                                                                        "numbers > 0, got [0.0, 1.0]"),
+                # atomic: a valid kp with an invalid kv is refused as a whole
+                ([Parameter("gains.kp", value=[600.0, 600.0]), Parameter("gains.kv", value=[0.0, 1.0])],
+                 "gains.kv: must be positive definite (smallest eigenvalue 0)"),
+                # a start-up-only parameter in the change: the existing refusal
+                ([Parameter("gains.kp", value=[600.0, 600.0]), Parameter("apply_effort_limit", value=False)],
+                 "parameter apply_effort_limit is read at start-up only: restart the node to change it")):
+            res = node.set_parameters_atomically(change)
+            assert not res.successful and res.reason == reason, (change, res.reason)
+            assert node.live.pending is None and node.ctrl is ctrl and node.ctrl.gains == gains
+            assert np.array_equal(node.ctrl.K, K) and _gains(node) == values
+        assert node.counts["parameter_changes_refused"] == 7 and node.counts["parameter_changes_applied"] == 0
+        assert node.get_parameter("apply_effort_limit").value is True
+    finally:
+        node.destroy_node()
 
 
 def _with_overrides(cls, overrides):
