@@ -8,8 +8,9 @@ its fields, and ``ros2 param set`` on a running node.
   for the five-bar, its log and its ``controller`` parameter).
 * ``trajectory.kind:=point_to_point`` without start / move_time: exit code 2 and a
   message naming the node and the missing fields.
-* A running controller and forward kinematics refuse every parameter change (the
-  SetParameters service, as ``ros2 param set`` calls it) with the reason, and keep
+* A running controller takes changes of its gains and law (the SetParameters service,
+  as ``ros2 param set`` calls it) and refuses a bad one with the reason; it and forward
+  kinematics refuse every change of a start-up-only parameter with the reason, and keep
   their values.
 
 The children inherit ROS_DOMAIN_ID and ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST (root conftest.py).
@@ -229,21 +230,35 @@ def test_a_trajectory_kind_without_its_fields_is_a_configuration_error(start):
 
 
 @pytest.mark.slow
-def test_a_running_node_refuses_every_parameter_change_with_the_reason(client, start):
+def test_a_running_node_takes_live_gains_and_refuses_the_other_changes_with_the_reason(client, start):
     ctrl = start("pose_control.controller_node", "-r", "__ns:=/fivebar", "-p", "mode:=lockstep")
     fk = start("pose_control.forward_kinematics_node", "-r", "__ns:=/fivebar", "-p", "mode:=lockstep")
     wait_for_line(ctrl, "computed_torque controller for fivebar")
     c = "/fivebar/controller"
-    # an empty gains.kp shows the gain the law uses (the description's)
-    assert client.get(c, "gains.kp", "controller") == [[2530.0, 2530.0], "computed_torque"]
-    for name, value in (("gains.kp", [1000.0, 1000.0]), ("controller", "pid"), ("apply_effort_limit", False)):
+    # an empty gains.kp shows the gain the law uses (the description's), a gain it does not have is empty
+    assert client.get(c, "gains.kp", "gains.ki", "controller") == [[2530.0, 2530.0], [], "computed_torque"]
+    # live: gains and the law (applied at the next sample; the loop's tests: test_live_parameters_process.py)
+    res = client.set(c, "gains.kp", [1000.0, 1000.0])
+    assert res.successful, res
+    assert client.get(c, "gains.kp") == [[1000.0, 1000.0]]
+    res = client.set(c, "gains.kp", [-1000.0, 1000.0])
+    assert not res.successful and res.reason == "gains.kp: must be positive definite (smallest eigenvalue -1000)", res
+    res = client.set(c, "controller", "pid")
+    assert res.successful, res
+    # the law brings its own gains (the description's)
+    assert client.get(c, "controller", "gains.kp", "gains.ki") == ["pid", [525.0, 525.0], [13.0, 13.0]]
+    # start-up only: refused with the reason
+    for name, value in (("apply_effort_limit", False), ("dt", 0.002)):
         res = client.set(c, name, value)
         assert not res.successful and res.reason == start_up_only_reason(name), (name, res)
     res = client.set(c, "mode", "realtime")                        # read-only: rclpy's own refusal
     assert not res.successful and res.reason == "Trying to set a read-only parameter: mode.", res
-    assert client.get(c, "gains.kp", "controller", "mode") == [[2530.0, 2530.0], "computed_torque", "lockstep"]
+    assert client.get(c, "gains.kp", "controller", "mode", "apply_effort_limit", "dt") == [
+        [525.0, 525.0], "pid", "lockstep", True, 0.001]
     res = client.set("/fivebar/forward_kinematics", "input_timeout", 2.0)
     assert not res.successful and res.reason == start_up_only_reason("input_timeout"), res
     assert client.get("/fivebar/forward_kinematics", "input_timeout") == [0.5]
-    assert "computed_torque controller for fivebar" in output(ctrl)
+    out = output(ctrl)
+    assert "computed_torque controller for fivebar" in out
+    assert "parameter change refused: gains.kp: must be positive definite" in out, out
     assert stop(ctrl) == 0 and stop(fk) == 0
