@@ -272,3 +272,27 @@ def test_realtime_priority_defaults_to_fifo_40_in_realtime_only(ros, mode, given
             assert node.realtime_priority == expected, cls.__name__
         finally:
             node.destroy_node()
+
+
+def test_the_hexapod_controller_takes_live_gains_and_a_law_switch(ros):
+    """The same node on the 6-DOF Hexapod: a scalar gain, a wrong length, a switch (its
+    gains of 6), applied at a sample boundary (what step() calls first)."""
+    node = _with_overrides(ControllerNode, [Parameter("robot", value="hexapod"), Parameter("mode", value="lockstep")])
+    try:
+        refuse_live_changes(node, node.LIVE_PARAMETERS, node.check_live_change, node.complete_live_change)
+        assert list(node.get_parameter("gains.kp").value) == [2500.0]
+        res = node.set_parameters([Parameter("gains.kp", value=[1.0, 2.0])])[0]
+        assert not res.successful
+        assert res.reason == "gains.kp: expected a scalar, 6 diagonal entries or a 6x6 matrix, got shape (2,)"
+        assert node.set_parameters([Parameter("gains.kp", value=[3000.0])])[0].successful
+        assert node.ctrl.gains["kp"] == 2500.0 and node.live.pending.gains["kp"] == 3000.0
+        assert node.set_parameters([Parameter("controller", value="pid")])[0].successful
+        node._apply_pending(5_000_000)
+        assert node.ctrl.name == "pid" and node.live.pending is None
+        assert list(node.get_parameter("gains.ki").value) == [1050000.0, 1050000.0, 6800000.0, 120000.0,
+                                                              220000.0, 220000.0]
+        assert np.array_equal(np.diag(node.ctrl.K[2]), node.get_parameter("gains.ki").value)
+        assert len(node.state_payload) == 5 * 6 + 6 and node.counts["parameter_changes_applied"] == 2
+        assert node.last_parameter_change.endswith("at the sample stamped 5000000 ns")
+    finally:
+        node.destroy_node()
