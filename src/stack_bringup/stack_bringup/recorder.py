@@ -200,7 +200,7 @@ class Recorder(Node):
                         t=np.arange(self.N) * self.dt_ns * 1e-9, chi=c[:, 3 * n:4 * n], chi_true=c[:, 3 * n:4 * n],
                         chi_d=c[:, 4 * n:5 * n], tau_cmd=c[:, 2 * n:3 * n], tau_applied=tau_applied,
                         q=np.full((self.N, n), np.nan))
-        if self.internal:
+        if self.internal and len({len(r) for r in self.internal}) == 1:   # one law (no live switch)
             rec.internal["theta_hat"] = np.array(self.internal)
         return rec, missing
 

@@ -73,7 +73,7 @@ def run_record(model, stamps, rows, duration: float, chain=None, dt: float = DT,
                     t=np.arange(N) * dt_ns * 1e-9, chi=c[:, 3 * n:4 * n], chi_true=c[:, 3 * n:4 * n],
                     chi_d=c[:, 4 * n:5 * n], tau_cmd=c[:, 2 * n:3 * n], tau_applied=tau_applied,
                     q=np.full((N, n), np.nan))
-    if internal:
+    if internal and len({len(r) for r in internal}) == 1:     # one law (no live switch)
         rec.internal["theta_hat"] = np.array(internal)
     return rec, missing, received
 
