@@ -14,6 +14,8 @@ from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 
 from pose_control.controller_node import ControllerNode  # noqa: E402
+from robot_models.control import Reference  # noqa: E402
+from std_srvs.srv import Trigger  # noqa: E402
 from pose_control.forward_kinematics_node import ForwardKinematicsNode  # noqa: E402
 from ros_plumbing.messages import effort_codec, joint_state  # noqa: E402
 from ros_plumbing.node_main import NodeConfigError, make_executor, stream_qos  # noqa: E402
@@ -198,6 +200,7 @@ def test_a_refused_change_leaves_the_law_and_the_parameters_as_they_were(ros):
                                                           "eigenvalue -13)"),
                 ([Parameter("gains.ki", value=[1.0, 2.0, 3.0])], "gains.ki: expected a scalar, 2 diagonal "
                                                                 "entries or a 2x2 matrix, got shape (3,)"),
+                ([Parameter("gains.kp", value=[float("nan"), 5.0])], "gains.kp: contains NaN or Inf"),
                 ([Parameter("controller", value="pdx")], "controller: unknown controller 'pdx'; choose one of "
                                                           "['pd', 'pid', 'pd_precompensation', 'computed_torque', "
                                                           "'adaptive', 'pd_plus', 'pd_compensation']"),
@@ -215,7 +218,7 @@ def test_a_refused_change_leaves_the_law_and_the_parameters_as_they_were(ros):
             assert not res.successful and res.reason == reason, (change, res.reason)
             assert node.live.pending is None and node.ctrl is ctrl and node.ctrl.gains == gains
             assert np.array_equal(node.ctrl.K, K) and _gains(node) == values
-        assert node.counts["parameter_changes_refused"] == 7 and node.counts["parameter_changes_applied"] == 0
+        assert node.counts["parameter_changes_refused"] == 8 and node.counts["parameter_changes_applied"] == 0
         assert node.get_parameter("apply_effort_limit").value is True
     finally:
         node.destroy_node()
@@ -294,5 +297,12 @@ def test_the_hexapod_controller_takes_live_gains_and_a_law_switch(ros):
         assert np.array_equal(np.diag(node.ctrl.K[2]), node.get_parameter("gains.ki").value)
         assert len(node.state_payload) == 5 * 6 + 6 and node.counts["parameter_changes_applied"] == 2
         assert node.last_parameter_change.endswith("at the sample stamped 5000000 ns")
+        # the reset service resets the law now in use
+        st = node.model.state_from_joints(node.model.home(), np.zeros(6))
+        node.ctrl.adapt = True
+        node.ctrl.compute(st, Reference(st.chi + 1e-4, np.zeros(6), np.zeros(6)), 1e-3)
+        assert np.any(node.ctrl.z != 0)
+        res = node.on_reset(Trigger.Request(), Trigger.Response())
+        assert res.success and res.message == "pid: internal state reset" and not np.any(node.ctrl.z)
     finally:
         node.destroy_node()

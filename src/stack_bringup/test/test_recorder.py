@@ -21,3 +21,18 @@ def test_a_complete_record_and_an_empty_one():
     assert missing_runs(np.zeros(0, dtype=bool)) == {"runs": 0, "longest": 0, "samples": 0,
                                                      "histogram": {"1": 0, "2-5": 0, "6-20": 0, "21-100": 0, ">100": 0}}
     assert missing_runs([False, False, True])["longest"] == 2
+
+
+def test_a_law_switched_mid_run_leaves_the_internal_state_out_of_the_report():
+    """controller_state's internal-state columns follow the law in use (a live switch):
+    the report keeps them only when every sample has the same ones."""
+    from robot_models.description import load_description
+    from stack_bringup.report import run_record
+
+    model = load_description("fivebar").model
+    stamps = [k * 1_000_000 for k in range(40)]
+    rows = [np.zeros(10 + (2 if k < 20 else 10)) for k in range(40)]      # pid's integral, then theta_hat
+    rec, missing, received = run_record(model, stamps, rows, 0.039)
+    assert missing == 0 and received == 40 and "theta_hat" not in rec.internal
+    rec = run_record(model, stamps, rows[20:] * 2, 0.039)[0]
+    assert rec.internal["theta_hat"].shape == (4, 10)
