@@ -613,7 +613,8 @@ class StateWatch:
 
 #: the bridge's counters a two-host run reports
 TWO_HOSTS_BRIDGE = ("state", "timeouts", "resumes", "faults", "fault_causes", "commands_applied", "samples",
-                    "device_state", "device_watchdog_trips", "feedback_missing", "can_foreign_commander")
+                    "device_state", "device_watchdog_trips", "feedback_missing", "can_foreign_commander",
+                    "stalls_over_20ms", "stall_1", "stall_2", "stall_3")
 
 
 def scenario_two_hosts(duration, cuts, for_good, out):

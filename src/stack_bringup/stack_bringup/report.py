@@ -83,7 +83,7 @@ def record_of(model, c, internal, chain=None, dt_ns: int = int(round(DT * 1e9)))
                     t=np.arange(N) * dt_ns * 1e-9, chi=c[:, 3 * n:4 * n], chi_true=c[:, 3 * n:4 * n],
                     chi_d=c[:, 4 * n:5 * n], tau_cmd=c[:, 2 * n:3 * n], tau_applied=tau_applied,
                     q=np.full((N, n), np.nan))
-    if len(internal):
+    if len(internal) and len({len(r) for r in internal}) == 1:     # one law (no live switch)
         rec.internal["theta_hat"] = np.array(internal)
     return rec, missing
 
