@@ -595,6 +595,11 @@ class StateWatch:
     def state(self):
         return self.states[-1][1] if self.states else None
 
+    def applied_at(self, t):
+        """The bridge's commands_applied in its last state received before monotonic time t."""
+        before = [s for ts, s in self.states if ts <= t and s is not None]
+        return before[-1].commands_applied if before else None
+
     def changes(self, t_ref):
         """(seconds after t_ref, state, reason) of every change of state."""
         out, last = [], None
@@ -617,7 +622,17 @@ TWO_HOSTS_BRIDGE = ("state", "timeouts", "resumes", "faults", "fault_causes", "c
                     "stalls_over_20ms", "stall_1", "stall_2", "stall_3")
 
 
-def scenario_two_hosts(duration, cuts, for_good, out):
+#: the desktop's nodes (bringup --backend remote).  They run at normal scheduling here
+#: (``--desk-priority 0``): the two "hosts" share this VM's 2 cores, and with them at FIFO
+#: 40 as well (their realtime default) the FIFO processes of both (DDS over UDP costs more
+#: CPU than shared memory) passed the kernel's realtime budget (sched_rt_runtime_us, 95 %):
+#: "RT throttling activated", every FIFO thread stopped for ~50 ms, the DAQ's feedback was
+#: lost and the bridge faulted at its enable in 5 of 6 runs.  On two machines each has its own.
+DESK_NODES = ("trajectory", "forward_kinematics", "controller")
+
+
+def scenario_two_hosts(duration, cuts, for_good, out, record=True, desk_priority=0, loss_limit=10,
+                       bridge_params=()):
     """The stack on two hosts (module docstring); the link cut ``cuts`` times (seconds each),
     1.5 s apart, from 1 s after the loop closed; or for good."""
     result = {"group": GROUP_TWO_HOSTS, "duration": duration, "cuts_s": cuts, "for_good": for_good, "out": out}
@@ -626,19 +641,21 @@ def scenario_two_hosts(duration, cuts, for_good, out):
     try:
         dev = device(GROUP_TWO_HOSTS)
         result["device_serving"] = dev.wait_line("serving fivebar", 120)
-        br = bridge(GROUP_TWO_HOSTS, "mode:=realtime")
+        br = bridge(GROUP_TWO_HOSTS, "mode:=realtime", f"feedback_loss_limit:={loss_limit}", *bridge_params)
         argv = ["ip", "netns", "exec", DESK_NS, sys.executable, "-m", "stack_bringup.bringup", "--robot", "fivebar",
                 "--controller", "computed_torque", "--mode", "realtime", "--backend", "remote", "--enable",
                 "--duration", str(duration), "--out", out, "--no-plots",
                 # judged by the test, from the figures: realtime on this shared 2-core VM loses samples
-                "--min-applied-percent", "50", "--max-missing-percent", str(MAX_MISSING_PERCENT)]
+                "--min-applied-percent", "50", "--max-missing-percent", str(MAX_MISSING_PERCENT)] \
+            + ([] if record else ["--no-record"]) + [a for node in DESK_NODES for a in (
+                "--param", f"{node}:realtime_priority:={desk_priority}")]
         result["command"] = " ".join(argv[4:])
         bu = Child("bringup", argv)
         t0 = time.monotonic()
         closed = None
         while time.monotonic() - t0 < 240 and bu.proc.poll() is None:
-            s = watch.state()
-            if s is not None and s.closed:
+            # the loop closed: the desktop's commands were applied (bridge_state, sent every 20 ms)
+            if any(st is not None and st.commands_applied > 0 for _, st in watch.states[-50:]):
                 closed = time.monotonic()
                 break
             time.sleep(0.02)
@@ -650,15 +667,19 @@ def scenario_two_hosts(duration, cuts, for_good, out):
             for i, seconds in enumerate(["for good"] if for_good else cuts):
                 if i:
                     time.sleep(1.5)
-                t_down = time.monotonic()
+                t_cut = time.monotonic()
                 link(False)
+                t_down = time.monotonic()
                 if seconds == "for good":
-                    result["cuts"].append({"at_s": round(t_down - t_ref, 3), "seconds": "for good"})
+                    result["cuts"].append({"at_s": round(t_down - t_ref, 3), "seconds": "for good",
+                                           "ip_s": round(t_down - t_cut, 3), "t_down": t_down})
                     break
                 time.sleep(seconds)
+                t_up = time.monotonic()
                 link(True)
-                result["cuts"].append({"at_s": round(t_down - t_ref, 3),
-                                       "seconds": round(time.monotonic() - t_down, 3)})
+                result["cuts"].append({"at_s": round(t_down - t_ref, 3), "seconds": round(t_up - t_down, 3),
+                                       "ip_s": round(t_down - t_cut + time.monotonic() - t_up, 3),
+                                       "t_down": t_down, "t_up": time.monotonic()})
         try:
             result["bringup_exit"] = bu.proc.wait(120 + 2 * duration)
         except subprocess.TimeoutExpired:
@@ -668,7 +689,19 @@ def scenario_two_hosts(duration, cuts, for_good, out):
         result["bridge_after"] = None if s is None else {"state": s.state, "reason": s.reason,
                                                          "accepting": s.accepting, "sample": s.sample}
         result["bridge_counters"] = {k: watch.values.get(k) for k in TWO_HOSTS_BRIDGE}
-        result["bridge_states"] = watch.changes(t_ref)[:40]
+        result["bridge_states"] = watch.changes(t_ref)[:400]
+        # commands applied around each cut: from its start (+0.3 s: what was in flight), while
+        # the link was down, after it came back (to the next cut, or the end of the run)
+        t_end = time.monotonic()
+        for i, cut in enumerate(result["cuts"]):
+            t_next = result["cuts"][i + 1]["t_down"] if i + 1 < len(result["cuts"]) else t_end
+            t_back = cut.get("t_up", t_end)
+            cut["applied_down"] = [watch.applied_at(cut["t_down"] + 0.3), watch.applied_at(t_back)]
+            cut["applied_after"] = [watch.applied_at(t_back), watch.applied_at(t_next)]
+            cut["state_after"] = [(round(t - t_ref, 3), st.state) for t, st in watch.states
+                                  if st is not None and t > cut["t_down"]][:1]
+            cut.pop("t_down")
+            cut.pop("t_up", None)
         result["bridge_sigint"] = br.stop()
         result["device_sigint"] = dev.stop()
     finally:
@@ -707,10 +740,18 @@ def main():
         ap.add_argument("--cuts", default="", help="comma-separated seconds of each link cut, e.g. 0.1,1")
         ap.add_argument("--for-good", action="store_true", help="cut the link once, for good")
         ap.add_argument("--out", default="/tmp/netns_two_hosts", help="the bringup's output directory")
+        ap.add_argument("--no-record", action="store_true", help="the bringup without run.mcap")
+        ap.add_argument("--desk-priority", type=int, default=0, help="realtime_priority of the desktop's nodes")
+        ap.add_argument("--loss-limit", type=int, default=10, help="the bridge's feedback_loss_limit")
+        ap.add_argument("--bridge-param", action="append", default=[], help="NAME:=VALUE for the bridge")
         args = ap.parse_args(sys.argv[2:])
         setup_two_hosts()
         cuts = [float(x) for x in args.cuts.split(",") if x.strip()]
-        print("RESULT " + json.dumps({"two_hosts": scenario_two_hosts(args.duration, cuts, args.for_good, args.out)}),
+        print("RESULT " + json.dumps({"two_hosts": scenario_two_hosts(args.duration, cuts, args.for_good, args.out,
+                                                                       record=not args.no_record,
+                                                                       desk_priority=args.desk_priority,
+                                                                       loss_limit=args.loss_limit,
+                                                                       bridge_params=args.bridge_param)}),
               flush=True)
         return 0
     if len(sys.argv) > 1 and sys.argv[1] == "flood":

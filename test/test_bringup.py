@@ -177,3 +177,47 @@ def test_another_stack_in_the_same_domain_fails_the_run(tmp_path):
     assert code == 1
     assert b.doc["error"].startswith(f"another stack publishes in this ROS domain (ROS_DOMAIN_ID={d})"), \
         b.doc["error"]
+
+
+def test_a_remote_bridge_that_stops_answering_fails_the_run_naming_the_lost_link(tmp_path):
+    """``--backend remote`` (the bridge on the robot's machine): the bringup starts the three
+    other nodes, runs the experiment against a bridge it did not start, and when that bridge
+    stops answering (here: frozen with SIGSTOP, as a cut network link looks from the desktop)
+    fails the run within a few seconds naming it, instead of waiting for its timeout."""
+    dom = domain(7)
+    bridge = subprocess.Popen([sys.executable, "-m", "hw_bridge.bridge_node", "--ros-args", "-r", "__ns:=/fivebar",
+                               "-p", "robot:=fivebar", "-p", "mode:=lockstep", "-p", "backend:=sim"],
+                              env=dict(os.environ, ROS_DOMAIN_ID=str(dom)), stdout=subprocess.DEVNULL,
+                              stderr=subprocess.DEVNULL)
+    try:
+        b = Bringup(tmp_path, dom, "--backend", "remote", duration=60.0)
+        # the experiment runs against the remote bridge: its samples reach the recording
+        record = tmp_path / "run" / "run.mcap"
+        t_start = time.monotonic()
+        while time.monotonic() - t_start < 180 and not (record.exists() and record.stat().st_size > 200_000):
+            assert b.proc.poll() is None, b.stderr()[-3000:]
+            time.sleep(0.1)
+        time.sleep(1.0)
+        os.kill(bridge.pid, signal.SIGSTOP)
+        t_stop = time.monotonic()
+        code = b.finish()
+        took = time.monotonic() - t_stop
+    finally:
+        os.kill(bridge.pid, signal.SIGCONT)
+        bridge.send_signal(signal.SIGINT)
+        bridge_code = bridge.wait(30)
+    doc = b.doc
+    print(f"the bringup ended {took:.1f} s after the bridge froze: {doc['error']}")
+    assert code == 1 and doc["ok"] is False
+    assert "no bridge_state from the bridge for" in doc["error"] and "network link to it is lost" in doc["error"], \
+        doc["error"]
+    assert doc["controllers"]["computed_torque"]["samples"] > 0 and doc["control"]["applied_percent"] == 100.0
+    assert set(doc["ros"]["exit_codes"]) == {"trajectory", "controller", "forward_kinematics"}   # no bridge started
+    assert set(doc["ros"]["exit_codes"].values()) == {0} and bridge_code == 0
+
+
+def test_remote_backend_refuses_bridge_parameters():
+    r = subprocess.run([sys.executable, "-m", "stack_bringup.bringup", "--backend", "remote", "--param",
+                        "bridge:can.channel:=can0", "--out", "/nonexistent/never-written"],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and "with --backend remote the bridge runs on another machine" in r.stderr, r.stderr

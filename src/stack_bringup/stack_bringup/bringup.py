@@ -21,7 +21,8 @@ The run **fails** (exit code 1, ``"ok": false``, the reason in ``error``) when
 * the bridge faults or is e-stopped (``bridge_state``), or stays in ``timeout`` (no
   command applied) for ``TIMEOUT_LIMIT_S``: the bringup stops the stack at once
   (within ~1-2 s) and writes the report with what it has;
-* no new sample is recorded for ``STALL_LIMIT_S`` once the experiment started;
+* no new sample is recorded for ``STALL_LIMIT_S`` once the experiment started, or no
+  ``bridge_state`` arrives for ``BRIDGE_STATE_LIMIT_S`` (the bridge or the link to it lost);
 * another stack's emulated bridge publishes in the same ROS domain (its figures would
   mix with this run's);
 * the bridge applied a fresh command in fewer than ``--min-applied-percent`` (99) of
@@ -93,6 +94,9 @@ MIN_APPLIED_PERCENT = 99.0
 MAX_MISSING_PERCENT = 1.0
 #: seconds without a new recorded sample, once the experiment started: the stack stalled
 STALL_LIMIT_S = 10.0
+#: seconds without a bridge_state (sent every 20 ms) that end the run: the bridge, or the
+#: link to it (``--backend remote``), is lost
+BRIDGE_STATE_LIMIT_S = 3.0
 #: seconds in the bridge's ``timeout`` state (no command applied) that end the run
 TIMEOUT_LIMIT_S = 2.0
 #: the default --timeout is this + 1.5 x the duration (8 x in lockstep): the four nodes'
@@ -304,11 +308,6 @@ def run_stack(robot: str, controller: str, mode: str, duration: float, out: str,
     """Run the stack once; returns the metrics document (also written to ``out``)."""
     desc = load_description(robot)
     check_controller_name(controller)
-    os.makedirs(out, exist_ok=True)
-    env = dict(os.environ)
-    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    env.setdefault("PYTHONUNBUFFERED", "1")
-    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", env["ROS_AUTOMATIC_DISCOVERY_RANGE"])
     params = {k: list(v) for k, v in (extra or {}).items()}
     remote = backend == "remote"
     if remote and params.get("bridge"):
@@ -316,6 +315,11 @@ def run_stack(robot: str, controller: str, mode: str, duration: float, out: str,
                           "machine; set its parameters where it is started")
     if backend not in BACKENDS:
         raise ConfigError(f"--backend {backend!r}: expected one of {list(BACKENDS)}")
+    os.makedirs(out, exist_ok=True)
+    env = dict(os.environ)
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    env.setdefault("PYTHONUNBUFFERED", "1")
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", env["ROS_AUTOMATIC_DISCOVERY_RANGE"])
     params.setdefault("controller", []).insert(0, f"controller:={controller}")
     params.setdefault("bridge", []).insert(0, f"backend:={backend}")
     # the realtime auto-enable waits for the readers of joint_states (trajectory, forward
@@ -409,6 +413,11 @@ def run_stack(robot: str, controller: str, mode: str, duration: float, out: str,
             s = recorder.state
             if remote and s is None and now - t0 > REMOTE_BRIDGE_WAIT_S:
                 outcome.fail(_no_remote_bridge(recorder.get_namespace()))
+                break
+            if s is not None and now - recorder.state_arrival > BRIDGE_STATE_LIMIT_S:
+                # the bridge publishes its state 50 times a second: it, or the link to it, is lost
+                outcome.fail(f"no bridge_state from the bridge for {now - recorder.state_arrival:.1f} s (the last: "
+                             f"{s.state}: {s.reason}): the bridge or the network link to it is lost")
                 break
             if s is not None and s.state in ("fault", "estop"):
                 outcome.fail(f"bridge {s.state}: {s.reason}")

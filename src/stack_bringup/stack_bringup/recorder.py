@@ -59,6 +59,7 @@ class Recorder(Node):
         # the bridge's state (bridge_state)
         self.state: bridge_state.BridgeState | None = None
         self.state_since = 0.0               # monotonic time of the last change of (state, reason)
+        self.state_arrival = 0.0             # ... of the last bridge_state received (the bridge sends 50/s)
         self.state_history: list[dict] = []  # every change of (state, reason), with the time since t_created
         self.closed: bridge_state.BridgeState | None = None   # first state with the loop closed
         self.at_done: bridge_state.BridgeState | None = None  # the state when the last sample was recorded
@@ -148,6 +149,7 @@ class Recorder(Node):
             return
         prev = self.state
         self.state = s
+        self.state_arrival = time.monotonic()
         if prev is None or (prev.state, prev.reason) != (s.state, s.reason):
             self.state_since = time.monotonic()
             self.state_history.append({"t_s": round(self.state_since - self.t_created, 3), "state": s.state,
