@@ -181,13 +181,35 @@ class Sniffer:
         self.bus.shutdown()
 
 
-class Probe:
+class Spun:
+    """A node of this process (``self.node``, ``self.rclpy``) spun by an EventsExecutor on a
+    thread of its own until :meth:`close`."""
+
+    def _start_spinning(self):
+        from rclpy.experimental import EventsExecutor
+        self.ex = EventsExecutor()
+        self.ex.add_node(self.node)
+        self.done = self.rclpy.task.Future()
+        self.thread = threading.Thread(target=self._spin, daemon=True)
+        self.thread.start()
+
+    def _spin(self):
+        while not self.done.done():
+            self.ex.spin_until_future_complete(self.done, timeout_sec=0.05)
+
+    def close(self):
+        self.done.set_result(True)
+        self.thread.join(5)
+        self.node.destroy_node()
+        self.rclpy.try_shutdown()
+
+
+class Probe(Spun):
     """The ROS side: diagnostics, bridge_state, joint_states, a PD controller, services."""
 
     def __init__(self):
         import rclpy
         from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-        from rclpy.experimental import EventsExecutor
         from sensor_msgs.msg import JointState
         from std_msgs.msg import Float64MultiArray
 
@@ -216,15 +238,7 @@ class Probe:
         from std_srvs.srv import Trigger
         self.Trigger = Trigger
         self.enable_cli = self.node.create_client(Trigger, "enable")
-        self.ex = EventsExecutor()
-        self.ex.add_node(self.node)
-        self.done = rclpy.task.Future()
-        self.thread = threading.Thread(target=self._spin, daemon=True)
-        self.thread.start()
-
-    def _spin(self):
-        while not self.done.done():
-            self.ex.spin_until_future_complete(self.done, timeout_sec=0.05)
+        self._start_spinning()
 
     def _on_diag(self, msg):
         for st in msg.status:
@@ -267,11 +281,6 @@ class Probe:
         r = fut.result()
         return bool(r.success), r.message
 
-    def close(self):
-        self.done.set_result(True)
-        self.thread.join(5)
-        self.node.destroy_node()
-        self.rclpy.try_shutdown()
 
 
 def counters(values, *keys):
@@ -557,14 +566,13 @@ def link(up: bool):
         sh("ip", "route", "replace", "224.0.0.0/4", "dev", LINK[0])
 
 
-class StateWatch:
+class StateWatch(Spun):
     """The robot's side of DDS: the bridge's state and diagnostics, nothing else (no reader
     of joint_states, no publisher of effort_command: the run's controller is the desktop's)."""
 
     def __init__(self):
         import rclpy
         from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-        from rclpy.experimental import EventsExecutor
 
         from ros_plumbing import bridge_state
 
@@ -577,15 +585,7 @@ class StateWatch:
                                       lambda m: self.states.append((time.monotonic(), bridge_state.decode(m)[0])),
                                       bridge_state.qos())
         self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, 50)
-        self.ex = EventsExecutor()
-        self.ex.add_node(self.node)
-        self.done = rclpy.task.Future()
-        self.thread = threading.Thread(target=self._spin, daemon=True)
-        self.thread.start()
-
-    def _spin(self):
-        while not self.done.done():
-            self.ex.spin_until_future_complete(self.done, timeout_sec=0.05)
+        self._start_spinning()
 
     def _on_diag(self, msg):
         for st in msg.status:
@@ -609,11 +609,6 @@ class StateWatch:
                 last = s.state
         return out
 
-    def close(self):
-        self.done.set_result(True)
-        self.thread.join(5)
-        self.node.destroy_node()
-        self.rclpy.try_shutdown()
 
 
 #: the bridge's counters a two-host run reports
