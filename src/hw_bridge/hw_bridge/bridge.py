@@ -309,6 +309,8 @@ class BridgeCore:
         self.foreign_frames = 0
         self.last_foreign = ""
         self._fault_causes: dict[str, str] = {}     # kind -> reason, of the present fault
+        self._fault_calls = 0                       # every _fault, a transition or one more cause
+        self._enabling = False                      # enable() sent CONTROL(1) and awaits the answer
         # statistics
         w = config.stats_window
         self.period_stats = RollingStats(w)
@@ -507,13 +509,24 @@ class BridgeCore:
             if why:
                 return self._refuse(why)
             was = STATE_NAMES[self.state]
-            status0, errors0, faults0 = self.device_status, self.c["device_errors"], self.c["faults"]
+            status0, errors0 = self.device_status, self.c["device_errors"]
+            faults0, estops0 = self._fault_calls, self.c["estops"]
+            # while the DAQ's answer is awaited the loop keeps ticking: its ESTOP keep-alive
+            # (state still estop/fault here) would latch the DAQ again right after the enable
+            self._enabling = True
             if not self._send(self._control(1)):
+                self._enabling = False
                 return self._refuse(self.reason)
-        why = self._await_daq_enabled(status0, errors0)
+        try:
+            why = self._await_daq_enabled(status0, errors0)
+        finally:
+            with self._lock:
+                self._enabling = False
         with self._lock:
-            if not why and self.c["faults"] != faults0:
-                why = self.reason
+            if not why and self._fault_calls != faults0:       # (the bridge is in fault now)
+                why = f"a fault while enabling: {list(self._fault_causes.values())[-1]}"
+            if not why and self.c["estops"] != estops0:
+                why = "e-stop while enabling"
             why = why or self._enable_blocked()
             if why:
                 self._send(self._control(0), fault_on_error=False)
@@ -780,6 +793,7 @@ class BridgeCore:
         send more than its schedule (the loop keeps sending zero sets, and ESTOP with the
         heartbeat)."""
         self._held_effort = None
+        self._fault_calls += 1
         kind = kind or reason
         if self.state != FAULT:
             self.c["faults"] += 1
@@ -942,10 +956,11 @@ class BridgeCore:
             self._last_hb = t
             self._hb_counter = (self._hb_counter + 1) & 0xFF
             self._send(P.HEARTBEAT.frame([self.state, self._hb_counter]))
-            if self.state in (FAULT, ESTOP) and self._brake is None:
+            if self.state in (FAULT, ESTOP) and self._brake is None and not self._enabling:
                 # the ESTOP keep-alive: a DAQ that missed the ESTOP, or was restarted, is
                 # latched again within one heartbeat period (not while the protection
-                # brakes or holds the mechanism: that drives the amplifiers until it ends)
+                # brakes or holds the mechanism: that drives the amplifiers until it ends;
+                # not while enable() awaits the DAQ's answer to CONTROL(1): it would undo it)
                 self._send(P.ESTOP.frame([P.ESTOP_SOURCES["bridge_fault" if self.state == FAULT else "operator"]]),
                            fault_on_error=False)
             if self.transport.state == "error":

@@ -94,6 +94,53 @@ def test_estop_latches_zero_output_until_enable(rt):
     assert core.submit(core.stamp_of(core.k), np.ones(6)) == ""
 
 
+def ticks_while_enable_awaits_the_daq(core, step, ms, then=None):
+    """Make the loop tick ``ms`` samples (then call ``then``) after enable() sent CONTROL(1)
+    and before it reads the DAQ's answer: on a running bridge the loop's own thread does
+    that, by chance; here it always happens."""
+    wait = core._await_daq_enabled
+
+    def waiting(*args):
+        step(ms)
+        if then is not None:
+            then()
+        return wait(*args)
+    core._await_daq_enabled = waiting
+
+
+def test_a_heartbeat_while_enable_awaits_the_daq_does_not_latch_it_again(rt):
+    # The ESTOP keep-alive goes with the heartbeat while the bridge is in estop; one sent after
+    # CONTROL(1) and before the bridge enabled latched the DAQ again: "enable refused: the DAQ
+    # stayed in state estop" (CI, a loaded machine).  150 samples hold a heartbeat (10 Hz).
+    core, dev, sniffer, clock, step = rt()
+    step(2)
+    core.estop()
+    step(150)
+    assert dev.state == P.DEV_ESTOP
+    drain(sniffer, 0.05)
+    ticks_while_enable_awaits_the_daq(core, step, 150)
+    ok, msg = core.enable()
+    assert ok and "was estop" in msg, msg
+    frames = drain(sniffer, 0.2)
+    assert any(m.arbitration_id == P.HEARTBEAT.frame_id for m in frames)
+    assert not any(m.arbitration_id == P.ESTOP.frame_id for m in frames)
+    step(1)
+    assert dev.state == P.DEV_ENABLED and core.state_name == "enabled"
+    assert core.submit(core.stamp_of(core.k), np.ones(6)) == ""
+
+
+def test_an_estop_while_enable_awaits_the_daq_wins(rt):
+    core, dev, sniffer, clock, step = rt()
+    step(2)
+    core.estop()
+    step(2)
+    ticks_while_enable_awaits_the_daq(core, step, 3, then=core.estop)
+    ok, msg = core.enable()
+    assert not ok and msg == "enable refused: e-stop while enabling", msg
+    step(2)
+    assert core.state_name == "estop" and dev.state == P.DEV_ESTOP and last_set(sniffer) == [0] * 6
+
+
 def test_invalid_commands_are_rejected_and_counted(rt):
     core, dev, sniffer, clock, step = rt()
     step(2)

@@ -68,7 +68,13 @@ def test_a_second_commander_faults_once_naming_it_and_estop_is_kept_alive(rt, ch
         for k in range(300):
             other.send(P.CONTROL.frame([1, 0, 0, 6, 1000]))
             other.send(P.SYNC.frame([k & 0xFF]))
-        step(20)
+        # the DAQ (its own thread) answers the 300 SYNCs meanwhile, and on a loaded machine its
+        # answers interleave with the 600 frames in the bridge's queue: more ticks (RX_BUDGET
+        # frames each) than 20 may be needed to read them all; 80 stay short of a heartbeat
+        for _ in range(80):
+            step(1)
+            if core.snapshot()["can"]["foreign_commander"] >= 600:
+                break
         snap = core.snapshot()
         assert snap["state"] == "fault", snap["reason"]
         assert snap["reason"] == "second commander on the bus: CONTROL frame 0x020 not sent by this bridge"
