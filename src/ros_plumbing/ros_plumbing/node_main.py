@@ -7,7 +7,9 @@ code 2 and a message naming the parameter), refuses from then on every parameter
 executor that closes a 4-hop loop inside 1 ms here: docs/PERFORMANCE.md, "Executors") or a SingleThreadedExecutor where rclpy lacks
 it, and turns SIGINT/SIGTERM into a clean stop (``stop_signals``): the node's
 ``on_shutdown()`` runs (the bridge sends zero output there), the node is destroyed,
-rclpy shut down, and the process exits 0.  A node module run as a process installs
+rclpy shut down, and the process exits 0 (a node still stopping :data:`STOP_DUMP_S`
+after the signal prints every thread's Python stack on stderr, so that a rare hang at
+the stop names its call).  A node module run as a process installs
 ``stop_signals`` as its first statement, before its imports (which take seconds).
 
 The end of start-up (the node built, its executor made) is marked: ``gc.freeze()``
@@ -23,6 +25,7 @@ the longest; the bringup puts these lines in its report.
 """
 from __future__ import annotations
 
+import faulthandler
 import json
 import os
 import signal
@@ -43,6 +46,9 @@ except ImportError:  # pragma: no cover
 
 from . import stalls, stop_signals
 from .rt import freeze_start_up_objects  # noqa: F401 - the nodes import it from here
+
+#: a node still stopping this long [s] after SIGINT/SIGTERM prints its threads' stacks on stderr
+STOP_DUMP_S = 8.0
 
 #: prefix of the one line each node process prints on stderr at exit (module docstring)
 PROCESS_STATS = "process-stats: "
@@ -165,6 +171,9 @@ def run(node_factory, args=None) -> int:
     def _on_signal(signum):
         if not stop.done():
             stop.set_result(signum)
+            # a node that has not ended STOP_DUMP_S after the signal prints where each of its
+            # threads is (rare hangs at the stop, issue 11: the stack shows the call)
+            faulthandler.dump_traceback_later(STOP_DUMP_S, repeat=False, file=sys.stderr, exit=False)
 
     stop_signals.on_stop(_on_signal)
     if stop.done():                      # asked to stop during the imports
@@ -218,6 +227,7 @@ def run(node_factory, args=None) -> int:
         finally:
             stop_signals.remove(_on_signal)
             rclpy.try_shutdown()
+        faulthandler.cancel_dump_traceback_later()
         print(process_stats(name, start_up_s), file=sys.stderr, flush=True)
         # the handlers stay installed: a signal during the interpreter's exit raises nothing
     if exit_code == 0 and isinstance(stop.result() if stop.done() else None, str):

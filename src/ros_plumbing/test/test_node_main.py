@@ -1,0 +1,59 @@
+"""node_main.run as a process: a node that does not end after SIGINT says where it is stuck."""
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+NODE = textwrap.dedent('''
+    from ros_plumbing import stop_signals
+    stop_signals.install()
+    import sys, time
+    from rclpy.node import Node
+    from ros_plumbing import node_main
+    node_main.STOP_DUMP_S = 1.0
+    HANG = float(sys.argv[1])
+
+    class Stuck(Node):
+        def __init__(self):
+            super().__init__("stuck")
+            self.create_timer(0.05, lambda: print("spinning", flush=True))
+
+        def on_shutdown(self):
+            time.sleep(HANG)            # a stop that hangs for HANG s
+
+    sys.exit(node_main.run(Stuck))
+''')
+
+
+def run_and_interrupt(tmp_path, hang_s):
+    script = tmp_path / "stuck_node.py"
+    script.write_text(NODE)
+    proc = subprocess.Popen([sys.executable, str(script), str(hang_s)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=dict(os.environ))
+    try:
+        line = ""
+        t0 = time.time()
+        while "spinning" not in line and time.time() - t0 < 60:
+            line = proc.stdout.readline()
+        assert "spinning" in line, proc.stderr.read()
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    return proc.returncode, err
+
+
+def test_a_node_still_stopping_after_stop_dump_s_prints_its_threads_stacks(tmp_path):
+    code, err = run_and_interrupt(tmp_path, 3.0)
+    assert code == 0, err
+    assert "most recent call first" in err and "in on_shutdown" in err, err[-3000:]
+    assert "process-stats: " in err
+
+
+def test_a_node_that_stops_in_time_prints_no_stacks(tmp_path):
+    code, err = run_and_interrupt(tmp_path, 0.0)
+    assert code == 0, err
+    assert "most recent call first" not in err and "process-stats: " in err, err[-3000:]
