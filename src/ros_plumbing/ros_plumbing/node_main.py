@@ -180,7 +180,7 @@ def run(node_factory, args=None) -> int:
         node = node_factory()
         from .parameters import refuse_live_changes     # parameters imports this module
         refuse_live_changes(node, getattr(node, "LIVE_PARAMETERS", ()), getattr(node, "check_live_change", None),
-                            getattr(node, "complete_live_change", None))
+                            getattr(node, "complete_live_change", None), getattr(node, "PARAMETERS", ()))
         _apply_realtime_priority(node)
         executor = make_executor()       # its threads inherit the scheduling of this one
         executor.add_node(node)

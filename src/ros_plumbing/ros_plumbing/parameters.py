@@ -17,9 +17,7 @@ QoS, scheduling; every bridge parameter) are also declared read-only.
 """
 from __future__ import annotations
 
-import math
-
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
@@ -27,57 +25,60 @@ from robot_models.base import ConfigError
 from robot_models.description import RobotDescription, load_description
 
 from .node_main import NodeConfigError
+from .schema import Param, declare_param, declare_parameters, live_names
 
 MODES = ("realtime", "lockstep")
 
 
-def declare(node: Node, name: str, default, description: str, *, lo=None, hi=None,
-            choices: tuple | None = None, allow_nan: bool = False, read_only: bool = False):
-    """Declare a scalar parameter and return its validated value.
-
-    ``default`` is a value, or a ``Parameter.Type`` for a parameter without a default
-    (its value is then ``None`` unless it was set).  Numbers get a range (``lo``,
-    ``hi``) that rclpy enforces, strings a set of ``choices``; floats must be finite
-    (NaN allowed with ``allow_nan``).  Errors name the parameter."""
-    desc = ParameterDescriptor(description=description + (f" One of {list(choices)}." if choices else ""),
-                               read_only=read_only)
-    if choices:
-        desc.additional_constraints = "one of: " + ", ".join(choices)
-    if lo is not None:
-        if isinstance(default, float) or default == Parameter.Type.DOUBLE:
-            desc.floating_point_range = [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
-        elif (isinstance(default, int) and not isinstance(default, bool)) or default == Parameter.Type.INTEGER:
-            desc.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
-    try:
-        value = node.declare_parameter(name, default, desc).value
-    except Exception as exc:      # rclpy raises on out-of-range or wrongly typed overrides
-        raise NodeConfigError(f"parameter {name}: {exc}") from None
-    if choices is not None and value is not None and value not in choices:
-        raise NodeConfigError(f"parameter {name}: {value!r} is not one of {list(choices)}")
-    if isinstance(value, float) and not math.isfinite(value) and not (allow_nan and math.isnan(value)):
-        raise NodeConfigError(f"parameter {name}: must be finite, got {value!r}")
-    return value
+def declare(node: Node, name: str, default, description: str, **fields):
+    """Declare one parameter outside a schema (:class:`~ros_plumbing.schema.Param`'s
+    fields) and return its validated value."""
+    return declare_param(node, Param(name, default, description, **fields))
 
 
 def declare_array(node: Node, name: str, description: str, default=None) -> list[float]:
     """A double-array parameter; empty means "use the robot description's value"."""
-    desc = ParameterDescriptor(description=description + " Empty: the robot description's value.")
-    try:
-        value = node.declare_parameter(name, Parameter.Type.DOUBLE_ARRAY if not default else list(default),
-                                       desc).value
-    except Exception as exc:
-        raise NodeConfigError(f"parameter {name}: {exc}") from None
-    value = list(value or [])
-    if not all(isinstance(v, (int, float)) and math.isfinite(v) for v in value):
-        raise NodeConfigError(f"parameter {name}: must be finite numbers, got {value!r}")
-    return value
+    return declare_param(node, description_array(name, description, list(default) if default else None))
 
 
-def declare_robot(node: Node, default_robot: str) -> RobotDescription:
-    """The ``robot`` and ``robot_description`` parameters, loaded and validated."""
-    name = declare(node, "robot", default_robot, "Robot name (robot_models/robots/<name>.yaml).", read_only=True)
-    path = declare(node, "robot_description", "", "Path of a robot description YAML that replaces the "
-                   "built-in one (same schema). Empty: use the built-in description of 'robot'.", read_only=True)
+def description_array(name: str, description: str, default=None, **fields) -> Param:
+    """A double-array parameter whose empty value means the robot description's."""
+    return Param(name, default or Parameter.Type.DOUBLE_ARRAY, description, empty="the robot description's value",
+                 **fields)
+
+
+#: SCHED_FIFO priority of the pose_control nodes in realtime runs: below the bridge's loop
+#: (50) and its executor (45), above every normal process (docs/PERFORMANCE.md, "The
+#: pipeline nodes at FIFO 40")
+PIPELINE_PRIORITY = 40
+
+# ----------------------------------------------- the parameters every node shares
+ROBOT = Param("robot", "fivebar", "Robot name (robot_models/robots/<name>.yaml).", read_only=True)
+ROBOT_DESCRIPTION = Param("robot_description", "", "Path of a robot description YAML that replaces the built-in "
+                          "one (same schema). Empty: use the built-in description of 'robot'.", read_only=True)
+MODE = Param("mode", "realtime", "Timing mode of the stack (docs/INTERFACES.md).", choices=MODES, read_only=True)
+QOS_RELIABLE = Param("qos_reliable", Parameter.Type.BOOL, "Reliable QoS for the 1 kHz streams (unset: reliable "
+                     "in lockstep, best effort in realtime). Every node of the stack must agree.", read_only=True)
+REALTIME_PRIORITY = Param(
+    "realtime_priority", Parameter.Type.INTEGER,
+    "SCHED_FIFO priority of every thread of this node's process (executor and DDS "
+    "threads), applied once the node is built; below the bridge's executor_priority (45) "
+    "so that the bridge preempts it. Needs CAP_SYS_NICE or an rtprio limit, else a "
+    f"warning and normal scheduling. 0: normal scheduling. Default: {PIPELINE_PRIORITY} in "
+    "realtime (without it, on a 2-core PC, the sensor -> command path lost 10-15 % of "
+    "the samples to the other processes: docs/PERFORMANCE.md), 0 in lockstep (no "
+    "deadlines).", lo=0, hi=99, read_only=True)
+INPUT_TIMEOUT = Param("input_timeout", 0.5, "An input (topic) not received for this long [s] is stale: "
+                      "reported as ERROR in /diagnostics with its age and once in the log; a stale "
+                      "bridge_state opens the loop for the trajectory (pause) and the controller (freeze). "
+                      "The bridge publishes bridge_state at 10 Hz.", lo=0.05, hi=60.0)
+#: the first parameters of every pose_control node (robot_from, reliable_from, priority_from)
+PIPELINE = (ROBOT, ROBOT_DESCRIPTION, MODE, QOS_RELIABLE, REALTIME_PRIORITY)
+
+
+def robot_from(values: dict) -> RobotDescription:
+    """The robot description that ``robot`` and ``robot_description`` name, loaded and validated."""
+    name, path = values["robot"], values["robot_description"]
     try:
         desc = load_description(path or name)
     except ConfigError as exc:
@@ -87,47 +88,50 @@ def declare_robot(node: Node, default_robot: str) -> RobotDescription:
     return desc
 
 
-#: SCHED_FIFO priority of the pose_control nodes in realtime runs: below the bridge's loop
-#: (50) and its executor (45), above every normal process (docs/PERFORMANCE.md, "The
-#: pipeline nodes at FIFO 40")
-PIPELINE_PRIORITY = 40
+def reliable_from(values: dict) -> bool:
+    """``qos_reliable``, unset: reliable in lockstep, best effort in realtime."""
+    rel = values["qos_reliable"]
+    return (values["mode"] == "lockstep") if rel is None else bool(rel)
+
+
+def priority_from(values: dict) -> int:
+    """``realtime_priority`` (node_main.run applies it), unset: :data:`PIPELINE_PRIORITY`
+    in realtime and 0 (normal) in lockstep."""
+    value = values["realtime_priority"]
+    return int(PIPELINE_PRIORITY if value is None and values["mode"] == "realtime" else value or 0)
+
+
+def declare_pipeline(node: Node, default_robot: str, schema: tuple[Param, ...],
+                     defaults: dict | None = None) -> tuple[dict, bool]:
+    """Declare ``schema`` (beginning with :data:`PIPELINE`) on a pose_control node with its
+    default robot; set the node's ``desc`` (the robot description loaded), ``mode`` and
+    ``realtime_priority`` (node_main.run applies it); return the values by name and
+    whether the 1 kHz streams are reliable."""
+    values = declare_parameters(node, schema, {"robot": default_robot, **(defaults or {})})
+    node.desc = robot_from(values)
+    node.mode, node.realtime_priority = values["mode"], priority_from(values)
+    return values, reliable_from(values)
+
+
+def declare_robot(node: Node, default_robot: str) -> RobotDescription:
+    """The ``robot`` and ``robot_description`` parameters, loaded and validated."""
+    return robot_from(declare_parameters(node, (ROBOT, ROBOT_DESCRIPTION), {"robot": default_robot}))
 
 
 def declare_realtime_priority(node: Node, mode: str) -> int:
-    """The ``realtime_priority`` parameter of a pose_control node (node_main.run applies
-    it): unset, :data:`PIPELINE_PRIORITY` in realtime and 0 (normal) in lockstep."""
-    value = declare(node, "realtime_priority", Parameter.Type.INTEGER,
-                    "SCHED_FIFO priority of every thread of this node's process (executor and DDS "
-                    "threads), applied once the node is built; below the bridge's executor_priority (45) "
-                    "so that the bridge preempts it. Needs CAP_SYS_NICE or an rtprio limit, else a "
-                    f"warning and normal scheduling. 0: normal scheduling. Default: {PIPELINE_PRIORITY} in "
-                    "realtime (without it, on a 2-core PC, the sensor -> command path lost 10-15 % of "
-                    "the samples to the other processes: docs/PERFORMANCE.md), 0 in lockstep (no "
-                    "deadlines).", lo=0, hi=99, read_only=True)
-    if value is None:
-        value = PIPELINE_PRIORITY if mode == "realtime" else 0
-    return int(value)
+    """The ``realtime_priority`` parameter of a pose_control node (:func:`priority_from`)."""
+    return priority_from({"realtime_priority": declare_param(node, REALTIME_PRIORITY), "mode": mode})
 
 
 def declare_mode(node: Node) -> tuple[str, bool]:
     """``mode`` and ``qos_reliable`` (default: reliable in lockstep, best effort in realtime)."""
-    mode = declare(node, "mode", "realtime", "Timing mode of the stack (docs/INTERFACES.md).", choices=MODES,
-                   read_only=True)
-    desc = ParameterDescriptor(description="Reliable QoS for the 1 kHz streams (unset: reliable in lockstep, "
-                               "best effort in realtime). Every node of the stack must agree.", read_only=True)
-    try:
-        rel = node.declare_parameter("qos_reliable", Parameter.Type.BOOL, desc).value
-    except Exception as exc:
-        raise NodeConfigError(f"parameter qos_reliable: {exc}") from None
-    return mode, (mode == "lockstep") if rel is None else bool(rel)
+    values = declare_parameters(node, (MODE, QOS_RELIABLE))
+    return values["mode"], reliable_from(values)
 
 
 def declare_input_timeout(node: Node) -> float:
     """``input_timeout``: an input not received for this long is stale (ros_plumbing.inputs)."""
-    return declare(node, "input_timeout", 0.5, "An input (topic) not received for this long [s] is stale: "
-                   "reported as ERROR in /diagnostics with its age and once in the log; a stale "
-                   "bridge_state opens the loop for the trajectory (pause) and the controller (freeze). "
-                   "The bridge publishes bridge_state at 10 Hz.", lo=0.05, hi=60.0)
+    return declare_param(node, INPUT_TIMEOUT)
 
 
 def start_up_only_reason(name: str) -> str:
@@ -135,7 +139,7 @@ def start_up_only_reason(name: str) -> str:
     return f"parameter {name} is read at start-up only: restart the node to change it"
 
 
-def refuse_live_changes(node: Node, live=(), check=None, complete=None) -> None:
+def refuse_live_changes(node: Node, live=(), check=None, complete=None, schema: tuple[Param, ...] = ()) -> None:
     """From now on, refuse every change of a parameter of ``node`` not in ``live``
     (``ros2 param set`` answers "Setting parameter failed: <reason>"), with
     :func:`start_up_only_reason`.  Install it after the node declared its parameters:
@@ -148,14 +152,23 @@ def refuse_live_changes(node: Node, live=(), check=None, complete=None) -> None:
     -> changes``, when given, first completes a change of live parameters with the others
     it implies (rclpy's pre-set callback; e.g. a new law brings its own gains), so that the
     parameters keep showing the values in use; it is not called for a change that names a
-    start-up-only parameter, which is refused as it is."""
-    live = frozenset(live)
+    start-up-only parameter, which is refused as it is.
+
+    ``schema`` (the node's ``PARAMETERS``, ros_plumbing.schema): its live parameters are
+    live too, and a change of one is first judged by its validator, the code that judged
+    its value at start-up (``Param.validation``)."""
+    live = frozenset(live) | frozenset(live_names(schema))
+    params = {p.name: p for p in schema}
 
     def start_up_only(changes) -> str:
         return next((start_up_only_reason(p.name) for p in changes if p.name not in live), "")
 
+    def invalid(changes) -> str:
+        return next((why for p in changes if p.name in params
+                     for why in (params[p.name].validation(params[p.name].normalized(p.value)),) if why), "")
+
     def check_all(changes) -> SetParametersResult:
-        why = start_up_only(changes) or (check(changes) if check is not None else "")
+        why = start_up_only(changes) or invalid(changes) or (check(changes) if check is not None else "")
         return SetParametersResult(successful=not why, reason=why)
 
     if complete is not None:
