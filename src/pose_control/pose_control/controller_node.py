@@ -64,6 +64,7 @@ from ros_plumbing.inputs import BridgeLink, InputWatch, check_all, with_inputs
 from ros_plumbing.messages import controller_state_codec, desired_codec, effort_codec, pose_codec
 from ros_plumbing.stats import RollingStats, SampleAges
 from ros_plumbing.node_main import NodeConfigError, run, stream_qos
+from ros_plumbing.schema import Param, live_names
 
 GAIN_KEYS = ("kp", "kv", "ki", "integral_limit", "lambda", "kd", "gamma", "theta0")
 
@@ -90,29 +91,37 @@ def gain_reason(name: str, exc: ConfigError) -> str:
     return msg
 
 
+#: the controller's parameters (ros_plumbing.schema): the shared ones, the law and one
+#: ``gains.<key>`` per key of GAIN_KEYS (generated: every gain any law takes; the robot
+#: description gives the defaults, the law in use says which it has), live, then the
+#: start-up-only ones
+PARAMETERS = params.PIPELINE + (
+    Param("controller", "computed_torque", "Pose-space control law.", choices=CONTROLLER_ORDER, live=True),
+    *(params.description_array(f"gains.{key}", f"Gain {key} of the law (diagonal or scalar); settable while "
+                               "running.", live=True) for key in GAIN_KEYS),
+    Param("apply_effort_limit", True, "Saturate the effort to the actuators' effort_limit (flagged and "
+          "counted); the bridge limits it again."),
+    Param("dt", 0.001, "Nominal sample period (s), used when two consecutive stamps do not give it.",
+          lo=1e-5, hi=0.1),
+    params.INPUT_TIMEOUT)
+
+
 class ControllerNode(Node):
+    PARAMETERS = PARAMETERS
     #: applied while running (the others: ros_plumbing.parameters.start_up_only_reason)
-    LIVE_PARAMETERS = ("controller",) + tuple(f"gains.{k}" for k in GAIN_KEYS)
+    LIVE_PARAMETERS = live_names(PARAMETERS)
 
     def __init__(self, default_robot: str = "fivebar"):
         super().__init__("controller")
-        self.desc = params.declare_robot(self, default_robot)
+        values, reliable = params.declare_pipeline(self, default_robot, PARAMETERS)
         self.model = m = self.desc.model
-        self.mode, reliable = params.declare_mode(self)
-        self.realtime_priority = params.declare_realtime_priority(self, self.mode)
         self.scheduling = "normal"
-        name = params.declare(self, "controller", "computed_torque", "Pose-space control law.",
-                              choices=CONTROLLER_ORDER)
-        for key in GAIN_KEYS:
-            params.declare_array(self, f"gains.{key}", f"Gain {key} of the law (diagonal or scalar); "
-                                 "settable while running.")
-        unset = [k for k in GAIN_KEYS if not _array(self.get_parameter_or(f"gains.{k}").value)]
+        name = values["controller"]
+        unset = [k for k in GAIN_KEYS if not values[f"gains.{k}"]]
         gains = self._law_gains(name, {})
-        limit = params.declare(self, "apply_effort_limit", True, "Saturate the effort to the actuators' "
-                               "effort_limit (flagged and counted); the bridge limits it again.")
-        self.dt_nominal = params.declare(self, "dt", 0.001, "Nominal sample period (s), used when two "
-                                         "consecutive stamps do not give it.", lo=1e-5, hi=0.1)
-        self.input_timeout = params.declare_input_timeout(self)
+        limit = values["apply_effort_limit"]
+        self.dt_nominal = values["dt"]
+        self.input_timeout = values["input_timeout"]
         effort_limit = self.desc.chain.effort_limit if (limit and self.desc.chain is not None) else None
         try:
             self.live = LiveLaw(make_controller(name, m, gains, effort_limit), effort_limit)

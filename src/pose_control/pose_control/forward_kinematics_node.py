@@ -29,23 +29,32 @@ from ros_plumbing.inputs import BridgeLink, InputWatch, check_all, with_inputs
 from ros_plumbing.messages import JointStateInput, joint_state, pose_codec
 from ros_plumbing.stats import RollingStats, SampleAges
 from ros_plumbing.node_main import run, served_qos, stream_qos
+from ros_plumbing.schema import Param
 
 from .markers import MAX_RATE_HZ, MarkerPublisher
 from .robot_view import view_for
 
 
+#: forward kinematics' parameters (ros_plumbing.schema)
+PARAMETERS = params.PIPELINE + (
+    Param("configuration_divider", 10, "Publish `configuration` (for visualisation) every this many samples "
+          "(10: 100 Hz at 1 kHz); `pose` is published every sample.", lo=1, hi=1000),
+    params.INPUT_TIMEOUT,
+    Param("markers_rate", 20.0, "Rate of the MarkerArray on `markers` [Hz], from a timer with the latest "
+          "configuration (0: off).", lo=0.0, hi=MAX_RATE_HZ),
+    Param("markers_frame", "", "frame_id of the markers (empty: the URDF's base link, base_link)."))
+
+
 class ForwardKinematicsNode(Node):
+    PARAMETERS = PARAMETERS
+
     def __init__(self, default_robot: str = "fivebar"):
         super().__init__("forward_kinematics")
-        self.desc = params.declare_robot(self, default_robot)
+        values, reliable = params.declare_pipeline(self, default_robot, PARAMETERS)
         self.model = m = self.desc.model
-        self.mode, reliable = params.declare_mode(self)
-        self.realtime_priority = params.declare_realtime_priority(self, self.mode)
         self.scheduling = "normal"
-        self.config_divider = params.declare(
-            self, "configuration_divider", 10, "Publish `configuration` (for visualisation) every this many "
-            "samples (10: 100 Hz at 1 kHz); `pose` is published every sample.", lo=1, hi=1000)
-        self.input_timeout = params.declare_input_timeout(self)
+        self.config_divider = values["configuration_divider"]
+        self.input_timeout = values["input_timeout"]
         self.codec = pose_codec(m)
         self.config_msg = None
         self.payload = np.zeros(2 * m.n + 2 * m.m)
@@ -71,7 +80,7 @@ class ForwardKinematicsNode(Node):
         self.diag_pub = self.create_publisher(diag.DiagnosticArray, "/diagnostics", 10)
         self.create_timer(0.5, self.publish_diagnostics)
         self.create_timer(0.1, self._check_inputs)
-        self._declare_visualisation()
+        self._visualisation(values["markers_rate"], values["markers_frame"])
         # compile / load the kernels now, not on the first live sample
         m.state_from_joints(m.home(), np.zeros(m.n))
 
@@ -113,12 +122,8 @@ class ForwardKinematicsNode(Node):
             self.publish_diagnostics()
 
     # ------------------------------------------------------ visualisation
-    def _declare_visualisation(self):
+    def _visualisation(self, rate: float, frame: str):
         """configuration's joints (the URDF's) and the markers (pose_control.robot_view, .markers)."""
-        rate = params.declare(self, "markers_rate", 20.0, "Rate of the MarkerArray on `markers` [Hz], from a "
-                              "timer with the latest configuration (0: off).", lo=0.0, hi=MAX_RATE_HZ)
-        frame = params.declare(self, "markers_frame", "", "frame_id of the markers (empty: the URDF's base "
-                               "link, base_link).")
         try:
             self.view = view_for(self.desc)
         except ValueError:                       # a robot without a URDF: rho only, no markers

@@ -82,6 +82,7 @@ from ros_plumbing import parameters as params
 from ros_plumbing.inputs import BridgeLink, InputWatch, check_all, with_inputs
 from ros_plumbing.messages import JointStateInput, desired_codec
 from ros_plumbing.node_main import NodeConfigError, run, stream_qos
+from ros_plumbing.schema import Param, declare_parameters
 from ros_plumbing.stats import SampleAges
 
 from .replan import MotionLimits, PlanError, Rejoin, plan_goal, plan_stop
@@ -92,48 +93,59 @@ SCALAR_KEYS = ("radius", "omega", "kappa", "duration", "move_time")
 ARRAY_KEYS = ("start", "center", "goal", "chi0", "A", "B", "C")
 
 
+KINDS = ("circle", "ramped_harmonic", "point_to_point")
+#: the trajectory node's own parameters (ros_plumbing.schema), after params.PIPELINE: one
+#: ``trajectory.<key>`` per key of SCALAR_KEYS and ARRAY_KEYS (generated; the robot
+#: description gives the defaults of kind and the scalars), all start-up only
+OWN_PARAMETERS = (
+    Param("trajectory.kind", "circle", "Trajectory kind (robot_models.trajectories.make_trajectory); default: "
+          "the robot description's.", choices=KINDS),
+    *(Param(f"trajectory.{key}", math.nan, f"Trajectory {key} (SI units). NaN: not used / from the description.",
+            allow_nan=True) for key in SCALAR_KEYS),
+    *(params.description_array(f"trajectory.{key}", f"Trajectory {key} (pose vector, SI units).")
+      for key in ARRAY_KEYS),
+    Param("max_start_error", 0.005, "Largest distance (m, or rad for angles) between the measured pose and the "
+          "trajectory's start for the motion to begin.", lo=0.0, hi=1.0),
+    Param("start_samples", 20, "realtime: the path starts once the bridge has applied the controller's commands "
+          "(bridge_state closed) for this many samples of one enable epoch; the start pose is held until then. "
+          "lockstep: not used (the bridge holds the plant at a sample until its command came).", lo=1, hi=100000),
+    Param("resume_time", 0.5, "Shortest duration [s] of the move from the measured pose back onto the path after "
+          "a pause.", lo=0.01, hi=60.0),
+    Param("resume_speed", 0.05, "Largest speed of that move per coordinate [m/s or rad/s], unless the path is "
+          "faster where it joins it; the move is made longer to keep it.", lo=1e-4, hi=10.0),
+    params.INPUT_TIMEOUT,
+    Param("dt", 0.001, "Sample period of the bridge (s).", lo=1e-5, hi=0.1))
+PARAMETERS = params.PIPELINE + OWN_PARAMETERS
+
+
 class TrajectoryNode(Node):
+    PARAMETERS = PARAMETERS
+
     def __init__(self, default_robot: str = "fivebar"):
         super().__init__("trajectory")
-        self.desc = params.declare_robot(self, default_robot)
+        _, reliable = params.declare_pipeline(self, default_robot, params.PIPELINE)
         self.model = m = self.desc.model
-        self.mode, reliable = params.declare_mode(self)
-        self.realtime_priority = params.declare_realtime_priority(self, self.mode)
         self.scheduling = "normal"
         spec = dict(self.desc.trajectory)
-        kind = params.declare(self, "trajectory.kind", spec.get("kind", "circle"),
-                              "Trajectory kind (robot_models.trajectories.make_trajectory).",
-                              choices=("circle", "ramped_harmonic", "point_to_point"))
+        values = declare_parameters(self, OWN_PARAMETERS, {"trajectory.kind": spec.get("kind", "circle"), **{
+            f"trajectory.{key}": float(spec.get(key, math.nan)) for key in SCALAR_KEYS}})
+        kind = values["trajectory.kind"]
         if kind != spec.get("kind"):
             spec = {"kind": kind}
         for key in SCALAR_KEYS:
-            v = params.declare(self, f"trajectory.{key}", float(spec.get(key, math.nan)),
-                               f"Trajectory {key} (SI units). NaN: not used / from the description.",
-                               allow_nan=True)
-            if not math.isnan(v):
-                spec[key] = v
+            if not math.isnan(values[f"trajectory.{key}"]):
+                spec[key] = values[f"trajectory.{key}"]
         for key in ARRAY_KEYS:
-            v = params.declare_array(self, f"trajectory.{key}", f"Trajectory {key} (pose vector, SI units).")
-            if v:
-                spec[key] = v
+            if values[f"trajectory.{key}"]:
+                spec[key] = values[f"trajectory.{key}"]
         for key in list(spec):
             if key not in ("kind",) + SCALAR_KEYS + ARRAY_KEYS:
                 raise NodeConfigError(f"robot description trajectory.{key}: not a trajectory parameter")
-        self.max_start_error = params.declare(
-            self, "max_start_error", 0.005, "Largest distance (m, or rad for angles) between the measured "
-            "pose and the trajectory's start for the motion to begin.", lo=0.0, hi=1.0)
-        self.start_samples = params.declare(
-            self, "start_samples", 20, "realtime: the path starts once the bridge has applied the "
-            "controller's commands (bridge_state closed) for this many samples of one enable epoch; the "
-            "start pose is held until then. lockstep: not used (the bridge holds the plant at a sample "
-            "until its command came).", lo=1, hi=100000)
-        self.resume_time = params.declare(
-            self, "resume_time", 0.5, "Shortest duration [s] of the move from the measured pose back onto "
-            "the path after a pause.", lo=0.01, hi=60.0)
-        self.resume_speed = params.declare(
-            self, "resume_speed", 0.05, "Largest speed of that move per coordinate [m/s or rad/s], unless "
-            "the path is faster where it joins it; the move is made longer to keep it.", lo=1e-4, hi=10.0)
-        self.input_timeout = params.declare_input_timeout(self)
+        self.max_start_error = values["max_start_error"]
+        self.start_samples = values["start_samples"]
+        self.resume_time = values["resume_time"]
+        self.resume_speed = values["resume_speed"]
+        self.input_timeout = values["input_timeout"]
         try:
             self.traj = make_trajectory(spec, m.n)
             report = self.traj.validate(m)
@@ -144,8 +156,7 @@ class TrajectoryNode(Node):
             f"measure {report['min_margin']:.3f} at t = {report['min_margin_time']:.3f} s")
         self.codec = desired_codec(m.pose_names, m.pose_units)
         self.buf = np.zeros(3 * m.n)
-        self.dt_ns = int(round(1e9 * params.declare(self, "dt", 0.001, "Sample period of the bridge (s).",
-                                                    lo=1e-5, hi=0.1)))
+        self.dt_ns = int(round(1e9 * values["dt"]))
         n = m.n
         self.path = self.traj                   # the path; self.traj: the motion in force (path or goal)
         lim = self.desc.motion_limits
