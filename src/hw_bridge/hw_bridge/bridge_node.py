@@ -60,7 +60,8 @@ from ros_plumbing.cdr import JointStateWriter, locate_float64_multiarray
 from ros_plumbing.messages import STAMP_WORDS, Rejection, check_stamp, check_words, effort_codec, joint_state
 from ros_plumbing.node_main import (LOCKSTEP_HISTORY, NodeConfigError, freeze_start_up_objects, run, served_qos,
                                    stream_qos)
-from ros_plumbing.parameters import declare
+from ros_plumbing import parameters as params
+from ros_plumbing.schema import Param, declare_parameters, rejects
 from ros_plumbing.rt import raise_other_threads
 from ros_plumbing.stalls import flat as stall_values
 from .bridge import FAULT, ESTOP, TIMEOUT, BridgeConfig, BridgeConfigError, BridgeCore
@@ -85,8 +86,103 @@ MATCH_SETTLE_S = 2.0
 AUTO_ENABLE_MAX_WAIT = 15.0
 
 
+#: the bridge's parameters (ros_plumbing.schema), every one read-only: the shared ones
+#: (robot: a name or a YAML path here, no robot_description) with the bridge's meaning
+PARAMETERS = tuple(p.but(read_only=True) for p in (
+    params.ROBOT.but(description="Robot description: a name in robot_models/robots or a YAML path"),
+    Param("backend", "sim", "sim: emulated DAQ + amplifiers + robot on an in-process "
+          "virtual CAN bus; hardware: the DAQ on can.interface/can.channel",
+          choices=("sim", "hardware")),
+    params.MODE.but(description="realtime: the bridge's 1 kHz thread owns the clock; lockstep "
+                                "(emulated DAQ only): the plant advances when the command of each sample arrived"),
+    Param("auto_enable", _T.BOOL, "Enable at start-up (default: true for sim, "
+          "false for hardware, where the enable service must be called)"),
+    Param("command_timeout", 0.02, "realtime: no fresh effort_command for this "
+          "long [s] -> zero output (state timeout)", lo=0.001, hi=10.0),
+    Param("lockstep_timeout", 1.0, "lockstep: wait this long [s] for the command "
+          "of a sample, then apply zero for it", lo=0.001, hi=3600.0),
+    Param("timeout_latch", False, "After a timeout, resume only after the enable "
+          "service (false: resume with the next fresh command)"),
+    Param("feedback_loss_limit", _T.INTEGER, "This many samples in a row without "
+          "feedback from the DAQ -> fault (default: 10 for hardware, 100 for sim, "
+          "where a busy PC is no hazard)", lo=1, hi=100000),
+    params.QOS_RELIABLE.but(description="Reliable QoS for the effort_command subscription "
+                                        "(default: best effort in realtime, reliable in lockstep; joint_states "
+                                        "is published reliable, which serves both kinds of subscriber)"),
+    Param("diagnostics_rate", 2.0, "/diagnostics publication rate [Hz]", lo=0.1, hi=50.0),
+    params.REALTIME_PRIORITY.but(description=(
+        "SCHED_FIFO priority of the 1 kHz loop thread (and of the emulator's with sim.inline:=false), as "
+        "ros2_control does; needs CAP_SYS_NICE or an rtprio limit, else a warning and normal scheduling. 0: "
+        "normal scheduling. Default: 50; for sim 0 in lockstep (no deadlines) and with sim.inline:=false (two "
+        "FIFO threads starved the other nodes of a 2-core PC: docs/PERFORMANCE.md)")),
+    Param("executor_priority", _T.INTEGER, "SCHED_FIFO priority of the bridge process's "
+          "other threads (the executor that takes effort_command, the DDS threads), set "
+          "below realtime_priority so that a command callback holding the Python GIL is "
+          "not preempted by other processes while the loop waits for the GIL. 0: normal. "
+          "Default: realtime_priority - 5 (0 when that is 0)", lo=0, hi=99),
+    Param("velocity_filter_hz", _T.DOUBLE, "Cut-off of the velocity low-pass [Hz], 0 = plain "
+          "difference (default: the robot description's)", lo=0.0, hi=1e5),
+    Param("joint_limits.lower", _T.DOUBLE_ARRAY, "Lower joint limits [rad|m] (default: description)"),
+    Param("joint_limits.upper", _T.DOUBLE_ARRAY, "Upper joint limits [rad|m] (default: description)"),
+    Param("effort_limits", _T.DOUBLE_ARRAY, "Software effort limits [N*m|N]: commands are saturated "
+          "to these (default: actuators[].effort_limit)"),
+    Param("protection.velocity_limit", _T.DOUBLE_ARRAY, "Joint velocity beyond which the bridge "
+          "brakes and faults [rad/s|m/s] (default: the description's protection.velocity_limit)"),
+    Param("protection.position_margin", _T.DOUBLE_ARRAY, "The predicted stop must stay this far "
+          "inside the joint limits [rad|m] (default: the description's protection.position_margin)"),
+    Param("protection.singularity_guard", _T.DOUBLE, "Smallest singularity measure "
+          "allowed at the predicted stop (default: the description's "
+          "protection.singularity_guard)", lo=0.0, hi=0.99),
+    Param("calibration.counts_per_rev", _T.INTEGER_ARRAY, "Encoder counts per motor revolution "
+          "after quadrature x4 (default: description)"),
+    Param("calibration.encoder_sign", _T.INTEGER_ARRAY, "+1/-1 per axis (default: description)"),
+    Param("calibration.transmission", _T.DOUBLE_ARRAY, "Motor rad per joint rad|m (default: description)"),
+    Param("calibration.torque_constant", _T.DOUBLE_ARRAY, "Motor torque constants [N*m/A] (default: "
+          "description)"),
+    Param("calibration.amplifier_gain", _T.DOUBLE_ARRAY, "Amplifier gains [A/V] (default: description)"),
+    Param("calibration.encoder_offset", _T.INTEGER_ARRAY, "Counter reading at calibration.home "
+          "[counts] (default: 0)"),
+    Param("calibration.home", _T.DOUBLE_ARRAY, "Joint position at which the counters read "
+          "calibration.encoder_offset (default: the model's home)"),
+    Param("can.interface", "socketcan", "python-can interface of the hardware backend "
+          "(socketcan, pcan, kvaser, slcan, virtual, ...)"),
+    Param("can.channel", "can0", "CAN channel of the hardware backend (can0, vcan0, "
+          "PCAN_USBBUS1, ...)"),
+    Param("can.bitrate", 1_000_000, "Nominal bit rate [bit/s] (SocketCAN: set with ip link; "
+          "used for the bus-load figure)", lo=10_000, hi=1_000_000),
+    Param("can.fd", False, "Use the CAN FD layout (one command and one feedback frame per sample)"),
+    Param("can.data_bitrate", 2_000_000, "CAN FD data-phase bit rate [bit/s]",
+          lo=500_000, hi=12_000_000),
+    Param("can.options", "", "Extra python-can bus arguments, 'key=value,key=value'",
+          validator=rejects(parse_options, ValueError)),
+    Param("can.ignore_unknown_ids", False, "Count frames with unknown ids instead "
+          "of faulting (a bus shared with other nodes)"),
+    Param("can.startup_timeout", 1.0, "Wait this long [s] for the DAQ's status "
+          "at start-up, else fault", lo=0.0, hi=60.0),
+    Param("sim.watchdog_timeout", DEFAULT_WATCHDOG, "sim: the emulated DAQ's own "
+          "watchdog [s]", lo=0.002, hi=60.0),
+    Param("sim.peak_time", DEFAULT_PEAK_TIME, "sim: seconds at peak current before "
+          "the amplifier folds back to continuous current (0: no fold-back)",
+          lo=0.0, hi=600.0),
+    Param("sim.initial_q", _T.DOUBLE_ARRAY, "sim: initial joint position (default: description)"),
+    Param("sim.holding_brake", True, "sim: the emulated robot is held at rest while its "
+          "amplifiers are not enabled and until the first command after enable (so a "
+          "robot under gravity does not fall while the stack starts). ASSUMPTION of the "
+          "emulation; false: it moves from the start"),
+    Param("sim.inline", True, "sim: the emulated DAQ answers each frame in the thread "
+          "that sends it, over an in-process link (hw_bridge.simlink: no emulator "
+          "thread, no hand-offs); false: the emulator on its own thread behind "
+          "python-can's virtual bus"),
+    Param("auto_enable_readers", 0, "realtime auto_enable: wait until this many subscribers of joint_states "
+          "matched (the stack's nodes; the bringup and the launch files set it) before enabling, because the "
+          "DDS matching of a reader stalled the bridge process for 0.33 s; 0: until their number has not "
+          f"changed for {MATCH_SETTLE_S:g} s (at most {AUTO_ENABLE_MAX_WAIT:g} s)", lo=0, hi=1000),
+))
+
+
 class BridgeNode(Node):
     """hw_bridge: CAN bridge between the control stack and the DAQ (see module docstring)."""
+    PARAMETERS = PARAMETERS
 
     def __init__(self, node_name: str = "hw_bridge", default_robot: str = "fivebar", own_process: bool = False,
                  **kwargs):
@@ -105,10 +201,6 @@ class BridgeNode(Node):
             raise
 
     # ============================================================ parameters
-    def _declare(self, name, default, description, **kwargs):
-        """Every bridge parameter is read-only (ros_plumbing.parameters.declare)."""
-        return declare(self, name, default, description, read_only=True, **kwargs)
-
     def _get(self, name):
         try:
             return self.get_parameter(name).value
@@ -134,98 +226,21 @@ class BridgeNode(Node):
         return a
 
     def _build(self):
-        robot = self._declare("robot", self._default_robot, "Robot description: a name in robot_models/robots or a YAML path")
-        backend = self._declare("backend", "sim", "sim: emulated DAQ + amplifiers + robot on an in-process "
-                                "virtual CAN bus; hardware: the DAQ on can.interface/can.channel",
-                                choices=("sim", "hardware"))
-        mode = self._declare("mode", "realtime", "realtime: the bridge's 1 kHz thread owns the clock; lockstep "
-                             "(emulated DAQ only): the plant advances when the command of each sample arrived",
-                             choices=("realtime", "lockstep"))
-        auto_enable = self._declare("auto_enable", _T.BOOL, "Enable at start-up (default: true for sim, "
-                                    "false for hardware, where the enable service must be called)")
-        command_timeout = self._declare("command_timeout", 0.02, "realtime: no fresh effort_command for this "
-                                        "long [s] -> zero output (state timeout)", lo=0.001, hi=10.0)
-        lockstep_timeout = self._declare("lockstep_timeout", 1.0, "lockstep: wait this long [s] for the command "
-                                         "of a sample, then apply zero for it", lo=0.001, hi=3600.0)
-        timeout_latch = self._declare("timeout_latch", False, "After a timeout, resume only after the enable "
-                                      "service (false: resume with the next fresh command)")
-        loss_limit = self._declare("feedback_loss_limit", _T.INTEGER, "This many samples in a row without "
-                                   "feedback from the DAQ -> fault (default: 10 for hardware, 100 for sim, "
-                                   "where a busy PC is no hazard)", lo=1, hi=100000)
-        qos_reliable = self._declare("qos_reliable", _T.BOOL, "Reliable QoS for the effort_command subscription "
-                                     "(default: best effort in realtime, reliable in lockstep; joint_states "
-                                     "is published reliable, which serves both kinds of subscriber)")
-        diag_rate = self._declare("diagnostics_rate", 2.0, "/diagnostics publication rate [Hz]", lo=0.1, hi=50.0)
-        prio = self._declare("realtime_priority", _T.INTEGER, "SCHED_FIFO priority of the 1 kHz loop thread "
-                             "(and of the emulator's with sim.inline:=false), as ros2_control does; needs "
-                             "CAP_SYS_NICE or an rtprio limit, else a warning and normal scheduling. 0: normal "
-                             "scheduling. Default: 50; for sim 0 in lockstep (no deadlines) and with "
-                             "sim.inline:=false (two FIFO threads starved the other nodes of a 2-core PC: "
-                             "docs/PERFORMANCE.md)", lo=0, hi=99)
-        exec_prio = self._declare("executor_priority", _T.INTEGER, "SCHED_FIFO priority of the bridge process's "
-                                  "other threads (the executor that takes effort_command, the DDS threads), set "
-                                  "below realtime_priority so that a command callback holding the Python GIL is "
-                                  "not preempted by other processes while the loop waits for the GIL. 0: normal. "
-                                  "Default: realtime_priority - 5 (0 when that is 0)", lo=0, hi=99)
-        vf = self._declare("velocity_filter_hz", _T.DOUBLE, "Cut-off of the velocity low-pass [Hz], 0 = plain "
-                           "difference (default: the robot description's)", lo=0.0, hi=1e5)
-        self._declare("joint_limits.lower", _T.DOUBLE_ARRAY, "Lower joint limits [rad|m] (default: description)")
-        self._declare("joint_limits.upper", _T.DOUBLE_ARRAY, "Upper joint limits [rad|m] (default: description)")
-        self._declare("effort_limits", _T.DOUBLE_ARRAY, "Software effort limits [N*m|N]: commands are saturated "
-                      "to these (default: actuators[].effort_limit)")
-        self._declare("protection.velocity_limit", _T.DOUBLE_ARRAY, "Joint velocity beyond which the bridge "
-                      "brakes and faults [rad/s|m/s] (default: the description's protection.velocity_limit)")
-        self._declare("protection.position_margin", _T.DOUBLE_ARRAY, "The predicted stop must stay this far "
-                      "inside the joint limits [rad|m] (default: the description's protection.position_margin)")
-        guard_param = self._declare("protection.singularity_guard", _T.DOUBLE, "Smallest singularity measure "
-                                    "allowed at the predicted stop (default: the description's "
-                                    "protection.singularity_guard)", lo=0.0, hi=0.99)
-        self._declare("calibration.counts_per_rev", _T.INTEGER_ARRAY, "Encoder counts per motor revolution "
-                      "after quadrature x4 (default: description)")
-        self._declare("calibration.encoder_sign", _T.INTEGER_ARRAY, "+1/-1 per axis (default: description)")
-        self._declare("calibration.transmission", _T.DOUBLE_ARRAY, "Motor rad per joint rad|m (default: description)")
-        self._declare("calibration.torque_constant", _T.DOUBLE_ARRAY, "Motor torque constants [N*m/A] (default: "
-                      "description)")
-        self._declare("calibration.amplifier_gain", _T.DOUBLE_ARRAY, "Amplifier gains [A/V] (default: description)")
-        self._declare("calibration.encoder_offset", _T.INTEGER_ARRAY, "Counter reading at calibration.home "
-                      "[counts] (default: 0)")
-        self._declare("calibration.home", _T.DOUBLE_ARRAY, "Joint position at which the counters read "
-                      "calibration.encoder_offset (default: the model's home)")
-        interface = self._declare("can.interface", "socketcan", "python-can interface of the hardware backend "
-                                  "(socketcan, pcan, kvaser, slcan, virtual, ...)")
-        channel = self._declare("can.channel", "can0", "CAN channel of the hardware backend (can0, vcan0, "
-                                "PCAN_USBBUS1, ...)")
-        bitrate = self._declare("can.bitrate", 1_000_000, "Nominal bit rate [bit/s] (SocketCAN: set with ip link; "
-                                "used for the bus-load figure)", lo=10_000, hi=1_000_000)
-        fd = self._declare("can.fd", False, "Use the CAN FD layout (one command and one feedback frame per sample)")
-        data_bitrate = self._declare("can.data_bitrate", 2_000_000, "CAN FD data-phase bit rate [bit/s]",
-                                     lo=500_000, hi=12_000_000)
-        options = self._declare("can.options", "", "Extra python-can bus arguments, 'key=value,key=value'")
-        ignore_unknown = self._declare("can.ignore_unknown_ids", False, "Count frames with unknown ids instead "
-                                       "of faulting (a bus shared with other nodes)")
-        startup_timeout = self._declare("can.startup_timeout", 1.0, "Wait this long [s] for the DAQ's status "
-                                        "at start-up, else fault", lo=0.0, hi=60.0)
-        sim_watchdog = self._declare("sim.watchdog_timeout", DEFAULT_WATCHDOG, "sim: the emulated DAQ's own "
-                                     "watchdog [s]", lo=0.002, hi=60.0)
-        sim_peak_time = self._declare("sim.peak_time", DEFAULT_PEAK_TIME, "sim: seconds at peak current before "
-                                      "the amplifier folds back to continuous current (0: no fold-back)",
-                                      lo=0.0, hi=600.0)
-        self._declare("sim.initial_q", _T.DOUBLE_ARRAY, "sim: initial joint position (default: description)")
-        sim_brake = self._declare("sim.holding_brake", True, "sim: the emulated robot is held at rest while its "
-                                  "amplifiers are not enabled and until the first command after enable (so a "
-                                  "robot under gravity does not fall while the stack starts). ASSUMPTION of the "
-                                  "emulation; false: it moves from the start")
-        sim_inline = self._declare("sim.inline", True, "sim: the emulated DAQ answers each frame in the thread "
-                                   "that sends it, over an in-process link (hw_bridge.simlink: no emulator "
-                                   "thread, no hand-offs); false: the emulator on its own thread behind "
-                                   "python-can's virtual bus")
-
+        v = declare_parameters(self, PARAMETERS, {"robot": self._default_robot})
+        robot, backend, mode, auto_enable = v["robot"], v["backend"], v["mode"], v["auto_enable"]
+        command_timeout, lockstep_timeout = v["command_timeout"], v["lockstep_timeout"]
+        timeout_latch = v["timeout_latch"]
+        loss_limit, qos_reliable, diag_rate = v["feedback_loss_limit"], v["qos_reliable"], v["diagnostics_rate"]
+        prio, exec_prio, vf = v["realtime_priority"], v["executor_priority"], v["velocity_filter_hz"]
+        guard_param = v["protection.singularity_guard"]
+        interface, channel, bitrate, fd = v["can.interface"], v["can.channel"], v["can.bitrate"], v["can.fd"]
+        data_bitrate, options, ignore_unknown = v["can.data_bitrate"], v["can.options"], v["can.ignore_unknown_ids"]
+        startup_timeout, sim_watchdog = v["can.startup_timeout"], v["sim.watchdog_timeout"]
+        sim_peak_time = v["sim.peak_time"]
+        sim_brake, sim_inline = v["sim.holding_brake"], v["sim.inline"]
         if bitrate > 0 and data_bitrate < bitrate:
             raise NodeConfigError(f"can.data_bitrate: {data_bitrate} is below can.bitrate {bitrate}")
-        try:
-            opts = parse_options(options)
-        except ValueError as exc:
-            raise NodeConfigError(f"can.options: {exc}") from None
+        opts = parse_options(options)          # valid: _options_problem
         try:
             desc = load_description(robot)
         except (ConfigError, OSError) as exc:
@@ -383,11 +398,7 @@ class BridgeNode(Node):
             # busy VM: over the DAQ's 100 ms watchdog): collected and frozen now
             freeze_start_up_objects(collect=True)
         self._settle = None
-        self._readers_expected = self._declare(
-            "auto_enable_readers", 0, "realtime auto_enable: wait until this many subscribers of joint_states "
-            "matched (the stack's nodes; the bringup and the launch files set it) before enabling, because the "
-            "DDS matching of a reader stalled the bridge process for 0.33 s; 0: until their number has not "
-            f"changed for {MATCH_SETTLE_S:g} s (at most {AUTO_ENABLE_MAX_WAIT:g} s)", lo=0, hi=1000)
+        self._readers_expected = v["auto_enable_readers"]
         if auto_enable and not self.lockstep:
             self.core.hold_auto_enable("the readers of joint_states are still matching (DDS discovery)")
             self._settle = {"count": -1, "since": time.monotonic(), "t0": time.monotonic()}

@@ -35,7 +35,6 @@ import os
 import threading
 import time
 
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -45,6 +44,7 @@ from ros_plumbing import diagnostics as diag
 from ros_plumbing import parameters as params
 from ros_plumbing.cdr import float64_multiarray_stamp_ns, header_stamp_ns
 from ros_plumbing.node_main import LOCKSTEP_HISTORY, NodeConfigError, run, served_qos, stream_qos
+from ros_plumbing.schema import Param, declare_parameters
 
 from .rosbag2_mcap import BagError, BagWriter
 
@@ -64,6 +64,30 @@ KNOWN = {
 }
 #: how far the subscriptions' queues absorb a slow moment of this process (messages)
 QUEUE_DEPTH = 2000
+
+
+def _topics_problem(topics) -> str:
+    return "" if topics and all(isinstance(t, str) and t for t in topics) else f"expected topic names, got {topics!r}"
+
+
+def _custom_data_problem(items) -> str:
+    bad = [item for item in items if not str(item).partition("=")[0] or "=" not in str(item)]
+    return f"{bad[0]!r} is not key=value" if bad else ""
+
+
+#: the recorder's parameters (ros_plumbing.schema), start-up only
+PARAMETERS = (
+    params.MODE, params.QOS_RELIABLE,
+    Param("topics", list(DEFAULT_TOPICS), "Topics to record, relative to the namespace (default: all of the "
+          "stack's).", validator=_topics_problem),
+    Param("output", "", "The MCAP file to write (empty: record_<date>_<time>.mcap in the working directory)."),
+    Param("chunk_size", 512 * 1024, "Chunk size [bytes]: a chunk is written when it holds this much; a crash "
+          "loses at most the chunk in progress.", lo=4096, hi=64 * 1024 * 1024),
+    Param("flush_period", 1.0, "Write the chunk in progress at least this often [s] (0: only when full).",
+          lo=0.0, hi=3600.0),
+    Param("compression", "zstd", "Chunk compression.", choices=("zstd", "lz4", "none")),
+    Param("custom_data", Parameter.Type.STRING_ARRAY, "key=value strings stored with the recording (rosbag2's "
+          "custom data).", validator=_custom_data_problem))
 _STAMP_READERS = {JOINT_STATE: header_stamp_ns, "diagnostic_msgs/msg/DiagnosticArray": header_stamp_ns,
                   ARRAY: float64_multiarray_stamp_ns}
 
@@ -86,6 +110,7 @@ def adapted_qos(publishers) -> QoSProfile:
 
 
 class Record(Node):
+    PARAMETERS = PARAMETERS
     """Subscribes to ``topics`` and writes every message to ``bag`` (a BagWriter or MemoryBag).
 
     Built by :func:`main` from its parameters, or by the bringup with arguments (then
@@ -119,38 +144,19 @@ class Record(Node):
 
     # ----------------------------------------------------------- parameters
     def _from_parameters(self):
-        mode, reliable = params.declare_mode(self)
-        topics = self.declare_parameter("topics", list(DEFAULT_TOPICS), ParameterDescriptor(
-            description="Topics to record, relative to the namespace (default: all of the stack's).")).value
-        output = params.declare(self, "output", "", "The MCAP file to write (empty: record_<date>_<time>.mcap "
-                                "in the working directory).")
-        chunk_size = params.declare(self, "chunk_size", 512 * 1024, "Chunk size [bytes]: a chunk is written "
-                                    "when it holds this much; a crash loses at most the chunk in progress.",
-                                    lo=4096, hi=64 * 1024 * 1024)
-        flush_period = params.declare(self, "flush_period", 1.0, "Write the chunk in progress at least this "
-                                      "often [s] (0: only when full).", lo=0.0, hi=3600.0)
-        compression = params.declare(self, "compression", "zstd", "Chunk compression.",
-                                     choices=("zstd", "lz4", "none"))
-        custom = self.declare_parameter("custom_data", Parameter.Type.STRING_ARRAY, ParameterDescriptor(
-            description="key=value strings stored with the recording (rosbag2's custom data).")).value or []
-        info = {}
-        for item in custom:
-            key, sep, value = str(item).partition("=")
-            if not sep or not key:
-                raise NodeConfigError(f"parameter custom_data: {item!r} is not key=value")
-            info[key] = value
+        v = declare_parameters(self, PARAMETERS)
+        mode, reliable, topics, output = v["mode"], params.reliable_from(v), v["topics"], v["output"]
+        info = dict(str(item).partition("=")[::2] for item in v["custom_data"] or [])
         if not output:
             output = time.strftime("record_%Y_%m_%d-%H_%M_%S.mcap")
-        if not topics or not all(isinstance(t, str) and t for t in topics):
-            raise NodeConfigError(f"parameter topics: expected topic names, got {topics!r}")
         try:
-            bag = BagWriter(output, chunk_size=chunk_size, compression=compression, run_info=info)
+            bag = BagWriter(output, chunk_size=v["chunk_size"], compression=v["compression"], run_info=info)
         except (OSError, BagError) as exc:
             raise NodeConfigError(f"parameter output: {exc}") from None
         self.get_logger().info(f"recording {len(topics)} topics to {os.path.abspath(output)}")
         self.diag_pub = self.create_publisher(diag.DiagnosticArray, "/diagnostics", 10)
         self.create_timer(1.0, self._publish_diagnostics)
-        return bag, topics, mode, reliable, flush_period
+        return bag, topics, mode, reliable, v["flush_period"]
 
     def _qos(self, kind: str) -> QoSProfile:
         if kind == "served" and self.lockstep:
