@@ -85,7 +85,7 @@ def served_qos(history: int = 0) -> QoSProfile:
 
 
 def _apply_realtime_priority(node) -> None:
-    """A node's ``realtime_priority`` (common.declare_realtime_priority) for all threads
+    """A node's ``realtime_priority`` (ros_plumbing.parameters.priority_from) for all threads
     of this process; the outcome is kept in ``node.scheduling`` for its diagnostics.
     Only here, in the process's own main: never inside a test process."""
     prio = int(getattr(node, "realtime_priority", 0) or 0)

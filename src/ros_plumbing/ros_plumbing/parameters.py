@@ -1,15 +1,20 @@
-"""Parameter declaration shared by every node of the stack (one implementation).
+"""The parameters every node of the stack shares, and the refusal of live changes.
 
-:func:`declare` declares a parameter with its description, range or choices and
-read-only flag, and returns its validated value; every error is a
-:class:`~ros_plumbing.node_main.NodeConfigError` that names the parameter, so a bad
-value stops the node at start-up with exit code 2 (node_main.run).
+Each node declares its parameters from one schema (:mod:`ros_plumbing.schema`, its
+module's ``PARAMETERS``); the shared ones are the :class:`~ros_plumbing.schema.Param`
+objects here (:data:`ROBOT`, :data:`ROBOT_DESCRIPTION`, :data:`MODE`,
+:data:`QOS_RELIABLE`, :data:`REALTIME_PRIORITY`, :data:`INPUT_TIMEOUT`; a node that
+means something else by one changes its fields with ``Param.but``), with the values
+derived from them (:func:`robot_from`, :func:`reliable_from`, :func:`priority_from`).
+Every error is a :class:`~ros_plumbing.node_main.NodeConfigError` that names the
+parameter, so a bad value stops the node at start-up with exit code 2 (node_main.run).
 
 A parameter is read at start-up only unless its node applies it live:
 :func:`refuse_live_changes` (installed by node_main.run once the node is built) answers
 every later change of another parameter, e.g. ``ros2 param set``, unsuccessful with
 :func:`start_up_only_reason`, so that no change "succeeds" without effect.  The
-parameters a node names in its ``LIVE_PARAMETERS`` stay settable, judged as a whole by the
+parameters its schema marks live (or it names in ``LIVE_PARAMETERS``) stay settable,
+each judged by its schema validator, then as a whole by the
 node's ``check_live_change`` and completed by its ``complete_live_change`` (both
 optional: :func:`refuse_live_changes`); the controller's gains and law are
 (pose_control.controller_node).  Those that can never change in a running node (robot, mode,
@@ -25,20 +30,9 @@ from robot_models.base import ConfigError
 from robot_models.description import RobotDescription, load_description
 
 from .node_main import NodeConfigError
-from .schema import Param, declare_param, declare_parameters, live_names
+from .schema import Param, declare_parameters, live_names
 
 MODES = ("realtime", "lockstep")
-
-
-def declare(node: Node, name: str, default, description: str, **fields):
-    """Declare one parameter outside a schema (:class:`~ros_plumbing.schema.Param`'s
-    fields) and return its validated value."""
-    return declare_param(node, Param(name, default, description, **fields))
-
-
-def declare_array(node: Node, name: str, description: str, default=None) -> list[float]:
-    """A double-array parameter; empty means "use the robot description's value"."""
-    return declare_param(node, description_array(name, description, list(default) if default else None))
 
 
 def description_array(name: str, description: str, default=None, **fields) -> Param:
@@ -111,27 +105,6 @@ def declare_pipeline(node: Node, default_robot: str, schema: tuple[Param, ...],
     node.desc = robot_from(values)
     node.mode, node.realtime_priority = values["mode"], priority_from(values)
     return values, reliable_from(values)
-
-
-def declare_robot(node: Node, default_robot: str) -> RobotDescription:
-    """The ``robot`` and ``robot_description`` parameters, loaded and validated."""
-    return robot_from(declare_parameters(node, (ROBOT, ROBOT_DESCRIPTION), {"robot": default_robot}))
-
-
-def declare_realtime_priority(node: Node, mode: str) -> int:
-    """The ``realtime_priority`` parameter of a pose_control node (:func:`priority_from`)."""
-    return priority_from({"realtime_priority": declare_param(node, REALTIME_PRIORITY), "mode": mode})
-
-
-def declare_mode(node: Node) -> tuple[str, bool]:
-    """``mode`` and ``qos_reliable`` (default: reliable in lockstep, best effort in realtime)."""
-    values = declare_parameters(node, (MODE, QOS_RELIABLE))
-    return values["mode"], reliable_from(values)
-
-
-def declare_input_timeout(node: Node) -> float:
-    """``input_timeout``: an input not received for this long is stale (ros_plumbing.inputs)."""
-    return declare_param(node, INPUT_TIMEOUT)
 
 
 def start_up_only_reason(name: str) -> str:

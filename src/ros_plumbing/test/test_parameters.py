@@ -10,12 +10,13 @@ from rclpy.parameter import Parameter  # noqa: E402
 
 from ros_plumbing import parameters as params  # noqa: E402
 from ros_plumbing.node_main import NodeConfigError, _node_name, node_being_built  # noqa: E402
+from ros_plumbing.schema import Param, declare_parameters  # noqa: E402
 
 
 def test_a_running_node_refuses_a_change_it_would_not_apply(node):
-    params.declare_mode(node)
-    params.declare_array(node, "start_up_gain", "A gain read at start-up only.")
-    params.declare(node, "live_one", 1.0, "A parameter the node applies live.")
+    declare_parameters(node, (params.MODE, params.QOS_RELIABLE,
+                              params.description_array("start_up_gain", "A gain read at start-up only."),
+                              Param("live_one", 1.0, "A parameter the node applies live.")))
     params.refuse_live_changes(node, live=("live_one",))
     res = node.set_parameters([Parameter("start_up_gain", value=[1000.0, 1000.0])])[0]
     assert not res.successful
@@ -67,9 +68,8 @@ def test_a_live_change_is_completed_then_judged_as_a_whole(node):
 
 
 def test_start_up_parameters_are_declared_read_only(node):
-    params.declare_robot(node, "fivebar")
-    params.declare_mode(node)
-    params.declare_realtime_priority(node, "realtime")
+    params.declare_pipeline(node, "fivebar", params.PIPELINE)
+    assert node.desc.name == "fivebar" and node.realtime_priority == params.PIPELINE_PRIORITY
     for name in ("robot", "robot_description", "mode", "qos_reliable", "realtime_priority"):
         assert node.describe_parameter(name).read_only, name
 
@@ -80,7 +80,7 @@ class _Failing(Node):
         self._build()
 
     def _build(self):
-        params.declare(self, "kind", "x", "A kind.", choices=("circle",))
+        declare_parameters(self, (Param("kind", "x", "A kind.", choices=("circle",)),))
 
 
 def test_a_configuration_error_is_attributed_to_its_node(node):
