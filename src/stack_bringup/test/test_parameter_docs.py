@@ -36,3 +36,13 @@ def test_every_node_declares_each_parameter_once(node):
     schema = importlib.import_module(parameter_docs.NODES[node]).PARAMETERS
     check_names(schema)
     assert len(schema) >= 7
+
+
+def test_the_live_and_read_only_sets_come_from_the_schemas():
+    from hw_bridge.bridge_node import PARAMETERS as BRIDGE
+    from pose_control.controller_node import GAIN_KEYS, ControllerNode
+    from pose_control.trajectory_node import PARAMETERS as TRAJECTORY
+    from ros_plumbing.schema import live_names
+    assert ControllerNode.LIVE_PARAMETERS == ("controller",) + tuple(f"gains.{k}" for k in GAIN_KEYS)
+    assert live_names(ControllerNode.PARAMETERS) == ControllerNode.LIVE_PARAMETERS
+    assert all(p.read_only for p in BRIDGE) and live_names(TRAJECTORY) == ()
