@@ -91,7 +91,7 @@ def served_qos(history: int = 0) -> QoSProfile:
 
 
 def _apply_realtime_priority(node) -> None:
-    """A node's ``realtime_priority`` (common.declare_realtime_priority) for all threads
+    """A node's ``realtime_priority`` (ros_plumbing.parameters.priority_from) for all threads
     of this process; the outcome is kept in ``node.scheduling`` for its diagnostics.
     Only here, in the process's own main: never inside a test process."""
     prio = int(getattr(node, "realtime_priority", 0) or 0)
@@ -189,7 +189,7 @@ def run(node_factory, args=None) -> int:
         node = node_factory()
         from .parameters import refuse_live_changes     # parameters imports this module
         refuse_live_changes(node, getattr(node, "LIVE_PARAMETERS", ()), getattr(node, "check_live_change", None),
-                            getattr(node, "complete_live_change", None))
+                            getattr(node, "complete_live_change", None), getattr(node, "PARAMETERS", ()))
         _apply_realtime_priority(node)
         executor = make_executor()       # its threads inherit the scheduling of this one
         executor.add_node(node)
