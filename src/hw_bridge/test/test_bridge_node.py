@@ -227,9 +227,13 @@ def test_realtime_node_services_diagnostics_and_rejections(fivebar, inline):
 
 
 def test_hardware_backend_against_an_emulated_daq_on_a_virtual_bus(fivebar, channel):
-    dev = device_from_description(fivebar, open_bus("virtual", channel)).start()
+    # the DAQ's watchdog and the bridge's feedback-loss fault have their own tests: here they
+    # are set so that a loaded test machine (the DAQ's thread starved for 10 ms, the bridge's
+    # for 100 ms) cannot end the run before what it checks (enable, bridge_state, timeout)
+    dev = device_from_description(fivebar, open_bus("virtual", channel), watchdog_timeout=30.0).start()
     sniffer = open_bus("virtual", channel)
-    node, ns = bridge(backend="hardware", can__interface="virtual", can__channel=channel)
+    node, ns = bridge(backend="hardware", can__interface="virtual", can__channel=channel,
+                      feedback_loss_limit=100000)
     ctl = Controller(ns, fivebar.model.joint_names, fivebar.model.effort_units,
                      lambda stamp, msg: np.array([0.02, 0.02]), False)
     spin = Spin(node, ctl)
