@@ -22,6 +22,7 @@ import argparse
 import json
 import os
 import sys
+from array import array
 
 import numpy as np
 
@@ -108,12 +109,12 @@ def _robot_of(recording: Recording) -> str:
     raise BagError(f"{recording.path}: no controller_state topic recorded")
 
 
-def _latest_diagnostics(raws) -> dict[str, dict]:
-    """The last values of each DiagnosticStatus in the ``/diagnostics`` messages."""
+def _latest_diagnostics(raws, out: dict | None = None) -> dict[str, dict]:
+    """The last values of each DiagnosticStatus in the ``/diagnostics`` messages (into ``out``)."""
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.serialization import deserialize_message
 
-    out: dict[str, dict] = {}
+    out = {} if out is None else out
     for raw in raws:
         try:
             msg = deserialize_message(raw, DiagnosticArray)
@@ -134,7 +135,10 @@ def analyse(recording: Recording) -> dict:
     state_topic = f"/{robot}/controller_state"
     traj_topic = f"/{robot}/trajectory_state"
     t0 = None                  # the experiment's first sample: where the trajectory started its path
-    stamps, rows, arrivals, diag_raws, counts = [], [], [], [], {}
+    # the file is streamed and each controller_state kept in flat arrays (8 bytes a number):
+    # an hour of run is 3.6 million of them
+    stamps, head, tail, tail_len = array("q"), array("d"), array("d"), array("q")
+    arrivals, diagnostics, counts = [0, 0], {}, {}
     for topic, log_time, publish_time, data in recording.messages():
         counts[topic] = counts.get(topic, 0) + 1
         if topic == state_topic:
@@ -143,13 +147,19 @@ def analyse(recording: Recording) -> dict:
                 continue
             words = parsed[1]
             stamps.append(int(words[0]) * 1_000_000_000 + int(words[1]))
-            rows.append(np.array(words[STAMP_WORDS:]))
-            arrivals.append(log_time)
+            head.frombytes(np.ascontiguousarray(words[STAMP_WORDS:STAMP_WORDS + 5 * n], dtype=float).tobytes())
+            extra = words[STAMP_WORDS + 5 * n:]
+            tail.frombytes(np.ascontiguousarray(extra, dtype=float).tobytes())
+            tail_len.append(len(extra))
+            if len(stamps) == 1:
+                arrivals[0] = log_time
+            arrivals[1] = log_time
         elif topic == "/diagnostics":
-            diag_raws.append(data)
+            _latest_diagnostics((data,), diagnostics)
         elif topic == traj_topic and t0 is None:
             t0 = _path_start(data)
-    diagnostics = _latest_diagnostics(diag_raws)
+    stamps = np.frombuffer(stamps, dtype=np.int64) if stamps else np.zeros(0, dtype=np.int64)
+    rows = _rows(head, tail, tail_len, 5 * n)
     prefix = f"{robot}/"
     diag = {}
     for name, values in diagnostics.items():
@@ -162,10 +172,23 @@ def analyse(recording: Recording) -> dict:
     else:
         duration = (stamps[-1] - stamps[0]) * 1e-9 if stamps else 0.0
     rec, missing, received = run_record(desc.model, stamps, rows, duration, desc.chain, t0=t0)
-    span = (arrivals[-1] - arrivals[0]) * 1e-9 if len(arrivals) > 1 else 0.0
+    span = (arrivals[1] - arrivals[0]) * 1e-9 if len(stamps) > 1 else 0.0
     return {"robot": robot, "desc": desc, "controller": controller, "info": info, "record": rec,
             "missing": missing, "received": received, "diagnostics": diag, "counts": counts,
-            "samples_per_second": round(len(arrivals) / max(span, 1e-9), 1) if arrivals else 0.0}
+            "samples_per_second": round(len(stamps) / max(span, 1e-9), 1) if len(stamps) else 0.0}
+
+
+def _rows(head: array, tail: array, tail_len: array, width: int):
+    """The rows of :func:`run_record` (``width`` words, then the law's internal state) from
+    the flat arrays :func:`analyse` keeps, one at a time."""
+    h = np.frombuffer(head, dtype=float).reshape(-1, width) if head else np.zeros((0, width))
+    t = np.frombuffer(tail, dtype=float) if tail else np.zeros(0)
+    ends = np.cumsum(np.frombuffer(tail_len, dtype=np.int64)) if tail_len else np.zeros(0, int)
+    start = 0
+    for i in range(len(h)):
+        end = int(ends[i])
+        yield np.concatenate((h[i], t[start:end])) if end > start else h[i]
+        start = end
 
 
 def write_report(recording: Recording, out: str, plots: bool = True) -> dict:

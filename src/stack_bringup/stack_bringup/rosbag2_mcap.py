@@ -29,9 +29,11 @@ crash), the outcome of the run (exit codes, CPU) in ``stack_bringup.outcome`` on
 """
 from __future__ import annotations
 
+import io
 import json
 import os
 import re
+import struct
 import sys
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -376,40 +378,100 @@ def read_bag(path: str) -> Recording:
                  if ch.schema_id in summary.schemas}
 
         def indexed():
-            with open(path, "rb") as f:
-                for _, channel, message in make_reader(f).iter_messages(log_time_order=False):
-                    yield channel.topic, message.log_time, message.publish_time, message.data
+            return _scan(path, {"types": {}, "meta": {}})
 
         return Recording(path, meta, types, indexed, complete=True)
     return _read_linear(path, why)
 
 
-def _read_linear(path: str, why: str) -> Recording:
-    """Every record up to the first incomplete one (a file cut off by a crash)."""
-    from mcap.records import Channel, Message, Metadata, Schema
+def _scan(path: str, state: dict) -> Iterator[tuple[str, int, int, bytes]]:
+    """(topic, log_time, publish_time, data) of every message in the order written, read
+    one chunk at a time (a closed file too: mcap's indexed reader, asked for file order,
+    decompresses every chunk before it yields the first message: 0.8 GB for a 4-minute
+    run).  Topics' types and metadata records go into ``state["types"]`` and
+    ``state["meta"]``; a truncated record (a file cut off by a crash) ends the iteration,
+    its error in ``state["error"]``.  The messages inside a chunk are cut out of it with
+    ``struct`` (:func:`_chunk_messages`): mcap's record objects cost ~100 µs a message
+    (2 minutes for the 1.2 million messages of a 4-minute run)."""
+    from mcap.records import Channel, Chunk, Message, Metadata, Schema
     from mcap.stream_reader import StreamReader
 
-    meta: dict[str, dict] = {}
-    types: dict[str, str] = {}
-    messages: list[tuple[str, int, int, bytes]] = []
     schemas: dict[int, str] = {}
     channels: dict[int, str] = {}
-    error = why
+
+    def add_channel(record) -> None:
+        channels[record.id] = record.topic
+        state["types"][record.topic] = schemas.get(record.schema_id, "")
+
+    def add_schema(record) -> None:
+        schemas[record.id] = record.name
+
     with open(path, "rb") as fh:
         try:
-            for record in StreamReader(fh, skip_magic=False).records:
-                if isinstance(record, Schema):
-                    schemas[record.id] = record.name
-                elif isinstance(record, Channel):
-                    channels[record.id] = record.topic
-                    types[record.topic] = schemas.get(record.schema_id, "")
+            for record in StreamReader(fh, skip_magic=False, emit_chunks=True).records:
+                if isinstance(record, Chunk):
+                    yield from _chunk_messages(record, channels, add_channel, add_schema)
                 elif isinstance(record, Message):
-                    messages.append((channels[record.channel_id], record.log_time, record.publish_time,
-                                     record.data))
+                    yield channels[record.channel_id], record.log_time, record.publish_time, record.data
+                elif isinstance(record, Channel):
+                    add_channel(record)
+                elif isinstance(record, Schema):
+                    add_schema(record)
                 elif isinstance(record, Metadata):
-                    meta[record.name] = dict(record.metadata)
+                    state["meta"][record.name] = dict(record.metadata)
         except Exception as exc:  # noqa: BLE001 - the end of what was written before the crash
-            error = f"read up to a truncated record ({type(exc).__name__}: {exc})"
-    if not messages and not types:
-        raise BagError(f"{path}: not a readable MCAP recording ({error})")
-    return Recording(path, meta, types, lambda: iter(messages), complete=False, error=error)
+            state["error"] = f"read up to a truncated record ({type(exc).__name__}: {exc})"
+
+
+#: MCAP's opcodes of the records a chunk holds, and a Message record's fixed fields
+#: (channel id u16, sequence u32, log_time u64, publish_time u64: the MCAP specification)
+_SCHEMA, _CHANNEL, _MESSAGE = 0x03, 0x04, 0x05
+_RECORD_HEAD = struct.Struct("<BQ")
+_MESSAGE_HEAD = struct.Struct("<HIQQ")
+
+
+def _chunk_messages(chunk, channels: dict, add_channel, add_schema):
+    """The messages of one chunk, decompressed whole (its records in order: a Channel or
+    Schema inside the chunk is registered before the messages that follow it)."""
+    from mcap.data_stream import ReadDataStream
+    from mcap.records import Channel, Schema
+
+    if chunk.compression == "zstd":
+        import zstandard
+        data = zstandard.decompress(chunk.data, chunk.uncompressed_size)
+    elif chunk.compression == "lz4":
+        import lz4.frame
+        data = lz4.frame.decompress(chunk.data)
+    elif not chunk.compression:
+        data = bytes(chunk.data)
+    else:
+        raise BagError(f"chunk compression {chunk.compression!r} is not supported")
+    record_head, message_head = _RECORD_HEAD.unpack_from, _MESSAGE_HEAD.unpack_from
+    pos, end = 0, len(data)
+    while pos < end:
+        opcode, length = record_head(data, pos)
+        body = pos + 9
+        pos = body + length
+        if pos > end:
+            raise BagError("a record runs past the end of its chunk")
+        if opcode == _MESSAGE:
+            channel_id, _, log_time, publish_time = message_head(data, body)
+            yield channels[channel_id], log_time, publish_time, data[body + 22:pos]
+        elif opcode in (_CHANNEL, _SCHEMA):
+            stream = ReadDataStream(io.BytesIO(data[body:pos]))
+            if opcode == _CHANNEL:
+                add_channel(Channel.read(stream))
+            else:
+                add_schema(Schema.read(stream))
+
+
+def _read_linear(path: str, why: str) -> Recording:
+    """Every record up to the first incomplete one (a file cut off by a crash): one pass for
+    the topics, the metadata and where the file ends; the messages are read again, as
+    streamed, whenever they are asked for."""
+    state: dict = {"types": {}, "meta": {}, "error": why}
+    messages = sum(1 for _ in _scan(path, state))
+    if not messages and not state["types"]:
+        raise BagError(f"{path}: not a readable MCAP recording ({state['error']})")
+    return Recording(path, state["meta"], state["types"], lambda: _scan(path, {"types": {}, "meta": {}}),
+                     complete=False, error=state["error"])

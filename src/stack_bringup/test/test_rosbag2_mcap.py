@@ -122,6 +122,46 @@ def test_a_closed_file_is_a_ros2_bag_that_mcap_ros2_decodes(tmp_path):
     assert len(list(rec.messages())) == 500
 
 
+@pytest.mark.parametrize("closed", [True, False], ids=["closed", "cut_off"])
+def test_messages_are_streamed_a_chunk_at_a_time(tmp_path, closed):
+    """The report of a long run reads its file through: the first message comes before the
+    rest of the file is decompressed (mcap's indexed reader in file order decompressed every
+    chunk first: 0.8 GB for a 4-minute run), and the messages come in the order written."""
+    import tracemalloc
+    path = tmp_path / "run.mcap"
+    _write(path, 60_000, chunk_size=64 * 1024, close=closed)
+    size = 60_000 * len(serialize_message(_joint_state(0)))          # ~7 MB of messages
+    tracemalloc.start()
+    try:
+        rec = rb.read_bag(str(path))
+        it = rec.messages()
+        first = next(it)
+        held = tracemalloc.get_traced_memory()[0]
+    finally:
+        tracemalloc.stop()
+    assert rec.complete == closed
+    assert held < size / 10, (held, size)
+    stamps = [first[1]] + [m[1] for m in it]
+    assert stamps == [5_000 + k for k in range(len(stamps))] and len(stamps) > 50_000
+
+
+@pytest.mark.parametrize("compression", ["zstd", "lz4", "none"])
+def test_every_compression_reads_back_as_mcaps_own_reader_reads_it(tmp_path, compression):
+    path = tmp_path / "run.mcap"
+    bag = rb.BagWriter(str(path), chunk_size=4096, compression=compression)
+    bag.add_topic("/fivebar/joint_states", "sensor_msgs/msg/JointState")
+    bag.add_topic("/fivebar/other", "sensor_msgs/msg/JointState")
+    for k in range(300):
+        bag.write("/fivebar/joint_states" if k % 3 else "/fivebar/other", 5_000 + k, 7_000 + k,
+                  serialize_message(_joint_state(k)))
+    bag.close()
+    with open(path, "rb") as fh:
+        theirs = [(c.topic, m.log_time, m.publish_time, m.data)
+                  for _, c, m in make_reader(fh).iter_messages(log_time_order=False)]
+    ours = list(rb.read_bag(str(path)).messages())
+    assert len(ours) == 300 and ours == theirs
+
+
 def test_a_file_cut_off_mid_chunk_is_read_to_its_last_complete_chunk(tmp_path):
     """What a kill -9 leaves: the chunks written so far, then part of one (here: the bytes
     of a closed file cut in the middle of its last chunk)."""
