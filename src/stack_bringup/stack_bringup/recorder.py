@@ -129,7 +129,9 @@ class Recorder(Node):
             self.duplicates += 1
         self.cstate[k] = row
         if len(data) > STAMP_WORDS + 5 * n and k % 10 == 0:
-            self.internal.append(np.asarray(data[STAMP_WORDS + 5 * n:]))
+            # a copy: ``data`` may be a view of the received message's bytes, which a view
+            # would keep alive (~5 MB per minute of run, the whole message for 10 numbers)
+            self.internal.append(np.array(data[STAMP_WORDS + 5 * n:]))
         self.received += 1
 
     @property

@@ -36,3 +36,35 @@ def test_a_law_switched_mid_run_leaves_the_internal_state_out_of_the_report():
     assert missing == 0 and received == 40 and "theta_hat" not in rec.internal
     rec = run_record(model, stamps, rows[20:] * 2, 0.039)[0]
     assert rec.internal["theta_hat"].shape == (4, 10)
+
+
+
+def test_the_recorder_keeps_the_internal_state_not_the_messages_it_came_in():
+    """The law's internal state of every 10th sample is kept for the run: as a copy, not a
+    view of the received message's bytes (which it kept alive: ~5 MB per minute of run)."""
+    import rclpy
+    from rclpy.serialization import serialize_message
+    from std_msgs.msg import Float64MultiArray
+
+    from robot_models.description import load_description
+    from stack_bringup.recorder import Recorder
+
+    model = load_description("fivebar").model
+    owned = not rclpy.ok()
+    if owned:
+        rclpy.init()
+    try:
+        rec = Recorder(model, duration=0.1, reliable=True)
+        try:
+            rec.t0 = 0
+            for k in range(30):
+                theta = [float(k)] * 10
+                rec.on_state(serialize_message(Float64MultiArray(data=[0.0, k * 1e6] + [0.5] * 10 + theta)))
+            assert rec.received == 30 and len(rec.internal) == 3
+            assert [x.tolist() for x in rec.internal] == [[0.0] * 10, [10.0] * 10, [20.0] * 10]
+            assert all(x.base is None for x in rec.internal)          # own copies, 80 bytes each
+        finally:
+            rec.destroy_node()
+    finally:
+        if owned:
+            rclpy.shutdown()
