@@ -71,3 +71,36 @@ def body_frames(model, rho) -> list[dict]:
     """The model's own ``Hexapod.body_frames`` (plain numpy from the geometry, independent
     of the Jacobians): kept here under its old name for the tests."""
     return model.body_frames(rho)
+
+
+def dense_joint_acceleration(model, q, qd, tau, sim_aux):
+    """The plant's q_ddot by the dense route the accel kernel took before issue 15: the
+    9x9 M and C of the non-minimal model, then ``Mr = R^T M R`` and ``R^T (M R_dot q_dot
+    + C rho_dot + g)`` as matrix products, one 6x6 solve (sim_aux's warm start kept)."""
+    from robot_models.friction import friction_kernel
+    from robot_models.hexapod import kinematics as hk
+    from robot_models.hexapod.dynamics import _dynamics
+    from robot_models.hexapod.parameters import I_FRIC, I_GUESS, I_SMOOTH
+
+    q = np.asarray(q, dtype=float)
+    qd = np.asarray(qd, dtype=float)
+    phi = np.empty(3)
+    code, _, _ = hk._dk_solve(q, sim_aux, sim_aux[I_GUESS:I_GUESS + 3].copy(), phi)
+    assert code == hk.OK, code
+    P, N, T, sc, JP = hk._leg_buffers()
+    hk._legs(q, phi, sim_aux, P, N, T, sc, JP)
+    D = np.empty((3, 9))
+    hk._constraint_jacobian(P, JP, D)
+    Di = np.linalg.inv(D[:, 6:])
+    JR = -Di @ D[:, :6]
+    rhod = np.concatenate([qd, JR @ qd])
+    Pd, JPd, rs = np.empty((3, 3)), np.empty((3, 3, 3)), np.empty((3, 4))
+    hk._leg_rates(rhod, N, T, sc, JP, Pd, JPd, rs)
+    aP = np.array([JPd[i] @ rhod[[2 * i, 2 * i + 1, 6 + i]] for i in range(3)])
+    Ddr = np.array([2.0 * (Pd[(c + 1) % 3] - Pd[c]) @ (Pd[(c + 1) % 3] - Pd[c])
+                    + 2.0 * (P[(c + 1) % 3] - P[c]) @ (aP[(c + 1) % 3] - aP[c]) for c in range(3)])
+    M, C, g = _dynamics(rhod, P, N, T, sc, JP, Pd, JPd, rs, sim_aux)
+    R = np.vstack([np.eye(6), JR])
+    Rdq = np.concatenate([np.zeros(6), -Di @ Ddr])
+    f = friction_kernel(qd, sim_aux[I_FRIC:I_FRIC + 24].reshape((6, 4)).copy(), sim_aux[I_SMOOTH])
+    return np.linalg.solve(R.T @ M @ R, tau - f - R.T @ (M @ Rdq + C @ rhod + g))

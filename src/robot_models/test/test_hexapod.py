@@ -478,6 +478,54 @@ def test_plant_agrees_with_the_pose_space_model(model, z0):
         np.testing.assert_allclose(Mr @ qdd + Cr @ st.qd + gr + model.friction(st.qd), tau, atol=1e-9)
 
 
+def test_block_plant_matches_the_dense_formulation(model, z0):
+    """The accel kernel sums R^T M R and R^T (M R_dot q_dot + C rho_dot + g) body by body
+    (issue 15); the dense 9x9 route of before gives the same q_ddot to 1e-12 (relative),
+    with and without friction, over random states in the workspace."""
+    rng = np.random.default_rng(151)
+    for smooth in (0.0, 0.001):
+        aux = model.sim_params(smooth)
+        for chi in sample_poses(z0, 12, seed=152):
+            chid = rng.uniform(-1, 1, 6) * np.array([0.1, 0.1, 0.1, 0.8, 0.8, 0.8])
+            st = model.state_from_pose(chi, chid)
+            tau = rng.uniform(-80, 80, 6)
+            aux[I_GUESS:I_GUESS + 3] = st.rho[6:]
+            want = ref.dense_joint_acceleration(model, st.q, st.qd, tau, aux)
+            code, qdd = model.accel_kernel(st.q, st.qd, tau, aux)
+            assert code == 0
+            np.testing.assert_allclose(qdd, want, rtol=0, atol=1e-12 * np.abs(want).max())
+
+
+def test_block_plant_trajectory_matches_the_dense_formulation(model, z0):
+    """0.2 s of RK4 (tau = gravity hold + a push) through the kernel and through the dense
+    route stay within 1e-12 of each other (relative to the motion)."""
+    aux = model.sim_params(0.001)
+    aux_d = aux.copy()
+    q = model.home()
+    qd = np.zeros(6)
+    tau = model.joint_space_terms(q, qd)[2] + np.array([5.0, -3.0, 2.0, 4.0, -6.0, 1.0])
+    qr, vr = q.copy(), qd.copy()
+    acc_k = lambda x, v: model.accel_kernel(x, v, tau, aux)[1]
+    acc_d = lambda x, v: ref.dense_joint_acceleration(model, x, v, tau, aux_d)
+    h = 1e-3
+    for _ in range(200):
+        for acc, (x, v) in ((acc_k, (q, qd)), (acc_d, (qr, vr))):
+            a1 = acc(x, v)
+            a2 = acc(x + 0.5 * h * v, v + 0.5 * h * a1)
+            v2 = v + 0.5 * h * a1
+            a3 = acc(x + 0.5 * h * v2, v + 0.5 * h * a2)
+            v3 = v + 0.5 * h * a2
+            a4 = acc(x + h * v3, v + h * a3)
+            v4 = v + h * a3
+            x_new = x + h / 6 * (v + 2 * v2 + 2 * v3 + v4)
+            v_new = v + h / 6 * (a1 + 2 * a2 + 2 * a3 + a4)
+            x[:] = x_new
+            v[:] = v_new
+    assert np.abs(q - model.home()).max() > 1e-4               # it moved
+    np.testing.assert_allclose(q, qr, rtol=0, atol=1e-12 * np.abs(q - model.home()).max())
+    np.testing.assert_allclose(qd, vr, rtol=0, atol=1e-12 * np.abs(qd).max())
+
+
 def test_rotor_inertia_is_reflected_through_the_lead_screw(model):
     p = model.params
     assert p.transmission == pytest.approx(2 * math.pi / 0.01)

@@ -40,23 +40,70 @@ from .parameters import (I_DC, I_FRIC, I_GRAV, I_GUESS, I_H, I_ILA, I_ILT, I_IPA
                          I_ML, I_MP, I_SMOOTH)
 
 
+#: the columns of rho each leg's bodies touch: q_{2i}, q_{2i+1}, phi_i (the 3x3 blocks of M)
+_LEG_COLS = np.array([[0, 1, 6], [2, 3, 7], [4, 5, 8]], dtype=np.int64)
+_ALL_COLS = np.arange(9, dtype=np.int64)
+
+
 @njit(cache=True)
-def _acc_body(M, C, g, cols, Jv, Jvd, Jw, Jwd, m, Iw, w, mg):
-    """Add one rigid body to M, C, g (columns ``cols`` of rho)."""
+def _acc_body(M, C, g, cols, Jv, Jvd, Jw, Jwd, m, Iw, w, mg, V, B, wk):
+    """Add one rigid body to M, C, g (columns ``cols`` of rho); ``wk`` (3, 3, 9) scratch.
+
+    With V empty, C is the matrix (dense form).  With V, B (9,), C is not formed
+    (pass it empty): g receives the whole bias ``M B + C V + g`` as the generalized
+    force of the body's acceleration terms, Jv^T m (Jvd V + Jv B) + Jw^T (I (Jwd V +
+    Jw B) + omega x (I Jw V)), and M is the same."""
     k = cols.shape[0]
-    IJ = np.zeros((3, k))
-    IJd = np.zeros((3, k))
+    IJ = wk[0]
+    IJd = wk[1]
+    WIJ = wk[2]
+    vector = V.shape[0] != 0
     for r in range(3):
         for b in range(k):
             a1 = 0.0
-            a2 = 0.0
             for s in range(3):
                 a1 += Iw[r, s] * Jw[s, b]
-                a2 += Iw[r, s] * Jwd[s, b]
             IJ[r, b] = a1
+    if vector:
+        # body accelerations lin (WIJ[:, 0]), alpha (WIJ[:, 1]), omega_J = Jw V (WIJ[:, 2])
+        for r in range(3):
+            lin = 0.0
+            al = 0.0
+            u = 0.0
+            for a in range(k):
+                ga = cols[a]
+                lin += Jvd[r, a] * V[ga] + Jv[r, a] * B[ga]
+                al += Jwd[r, a] * V[ga] + Jw[r, a] * B[ga]
+                u += Jw[r, a] * V[ga]
+            WIJ[r, 0] = m * lin
+            WIJ[r, 1] = al
+            WIJ[r, 2] = u
+        WIJ[2, 0] += mg
+        for r in range(3):         # I alpha (IJd[:, 0]) and I omega_J (IJd[:, 1])
+            IJd[r, 0] = Iw[r, 0] * WIJ[0, 1] + Iw[r, 1] * WIJ[1, 1] + Iw[r, 2] * WIJ[2, 1]
+            IJd[r, 1] = Iw[r, 0] * WIJ[0, 2] + Iw[r, 1] * WIJ[1, 2] + Iw[r, 2] * WIJ[2, 2]
+        IJd[0, 2] = IJd[0, 0] + w[1] * IJd[2, 1] - w[2] * IJd[1, 1]     # body torque
+        IJd[1, 2] = IJd[1, 0] + w[2] * IJd[0, 1] - w[0] * IJd[2, 1]
+        IJd[2, 2] = IJd[2, 0] + w[0] * IJd[1, 1] - w[1] * IJd[0, 1]
+        for a in range(k):
+            ga = cols[a]
+            g[ga] += (Jv[0, a] * WIJ[0, 0] + Jv[1, a] * WIJ[1, 0] + Jv[2, a] * WIJ[2, 0]
+                      + Jw[0, a] * IJd[0, 2] + Jw[1, a] * IJd[1, 2] + Jw[2, a] * IJd[2, 2])
+            for b in range(k):
+                mv = 0.0
+                mw = 0.0
+                for r in range(3):
+                    mv += Jv[r, a] * Jv[r, b]
+                    mw += Jw[r, a] * IJ[r, b]
+                M[ga, cols[b]] += m * mv + mw
+        return
+    for r in range(3):
+        for b in range(k):
+            a2 = 0.0
+            for s in range(3):
+                a2 += Iw[r, s] * Jwd[s, b]
             IJd[r, b] = a2
     # omega x (I Jw)
-    WIJ = np.empty((3, k))
     for b in range(k):
         WIJ[0, b] = w[1] * IJ[2, b] - w[2] * IJ[1, b]
         WIJ[1, b] = w[2] * IJ[0, b] - w[0] * IJ[2, b]
@@ -80,14 +127,12 @@ def _acc_body(M, C, g, cols, Jv, Jvd, Jw, Jwd, m, Iw, w, mg):
 
 
 @njit(cache=True)
-def _axisym(e, It, Ia):
-    """World inertia It (1 - e e^T) + Ia e e^T of a body axisymmetric about unit e."""
-    Iw = np.empty((3, 3))
+def _axisym(e, It, Ia, Iw):
+    """World inertia It (1 - e e^T) + Ia e e^T of a body axisymmetric about unit e, into Iw."""
     d = Ia - It
     for r in range(3):
         for s in range(3):
             Iw[r, s] = d * e[r] * e[s] + (It if r == s else 0.0)
-    return Iw
 
 
 @njit(cache=True)
@@ -96,6 +141,23 @@ def _dynamics(rhod, P, N, T, sc, JP, Pd, JPd, rs, p):
     M = np.zeros((9, 9))
     C = np.zeros((9, 9))
     g = np.zeros(9)
+    none = np.empty(0)
+    _body_sum(rhod, P, N, T, sc, JP, Pd, JPd, rs, p, none, none, M, C, g)
+    return M, C, g
+
+
+@njit(cache=True)
+def _dynamics_bias(rhod, P, N, T, sc, JP, Pd, JPd, rs, p, B):
+    """M (9, 9) and the bias M B + C rho_dot + g (9) without forming C (the plant)."""
+    M = np.zeros((9, 9))
+    h = np.zeros(9)
+    _body_sum(rhod, P, N, T, sc, JP, Pd, JPd, rs, p, rhod, B, M, np.empty((0, 0)), h)
+    return M, h
+
+
+@njit(cache=True)
+def _body_sum(rhod, P, N, T, sc, JP, Pd, JPd, rs, p, V, B, M, C, g):
+    """Add every rigid body into M, C, g (:func:`_acc_body`'s dense or bias form)."""
     L = p[I_L]
     LP = p[I_LP]
     H = p[I_H]
@@ -105,22 +167,29 @@ def _dynamics(rhod, P, N, T, sc, JP, Pd, JPd, rs, p):
         M[j, j] += p[I_MC]
     for i in range(3):
         M[6 + i, 6 + i] += 2.0 * p[I_IU]
+    if V.shape[0] != 0:
+        for i in range(3):
+            g[6 + i] += 2.0 * p[I_IU] * B[6 + i]
+        for j in range(6):
+            g[j] += p[I_MC] * B[j]
+    # one allocation for the work arrays (each numba allocation costs ~50 ns)
+    wk = np.empty((3, 3, 9))
+    mats = np.zeros((15, 3, 9))
+    vecs = np.empty((12, 3))
     # ---- legs
     ml = p[I_ML]
     kap = p[I_LCL] / L
-    cols = np.empty(3, dtype=np.int64)
-    Jv = np.empty((3, 3))
-    Jvd = np.empty((3, 3))
-    Jw = np.empty((3, 3))
-    Jwd = np.empty((3, 3))
-    e = np.empty(3)
-    w = np.empty(3)
+    Jv = mats[10, :, :3]
+    Jvd = mats[11, :, :3]
+    Jw = mats[12, :, :3]
+    Jwd = mats[13, :, :3]
+    Iw = mats[14, :, :3]
+    e = vecs[0]
+    w = vecs[1]
     # a body group without mass and inertia adds nothing (the regressor's unit-parameter calls)
     legs_on = ml != 0.0 or p[I_ILT] != 0.0 or p[I_ILA] != 0.0
     for i in range(3 if legs_on else 0):
-        cols[0] = 2 * i
-        cols[1] = 2 * i + 1
-        cols[2] = 6 + i
+        cols = _LEG_COLS[i]
         qbar = sc[i, 1]
         h = sc[i, 2]
         qbd, hd, phd = rs[i, 0], rs[i, 1], rs[i, 2]
@@ -145,28 +214,28 @@ def _dynamics(rhod, P, N, T, sc, JP, Pd, JPd, rs, p):
                 Jwd[k, 2] = 0.0
                 e[k] = (-sg * 0.5 * qbar * x + h * n) / L
                 w[k] = phd * x + sg * qbd / (2.0 * h) * t
-            Iw = _axisym(e, p[I_ILT], p[I_ILA])
-            _acc_body(M, C, g, cols, Jv, Jvd, Jw, Jwd, ml, Iw, w, ml * grav)
+            _axisym(e, p[I_ILT], p[I_ILA], Iw)
+            _acc_body(M, C, g, cols, Jv, Jvd, Jw, Jwd, ml, Iw, w, ml * grav, V, B, wk)
     # ---- platform
     mp = p[I_MP]
     if mp == 0.0 and p[I_IPT] == 0.0 and p[I_IPA] == 0.0:
-        return M, C, g
+        return
     cx = 2.0 / (_SQ3 * LP)
     cz = 2.0 / (_SQ3 * LP * LP)
-    Jx = np.zeros((3, 9))
-    Jy = np.zeros((3, 9))
-    Jz = np.zeros((3, 9))
-    Jxd = np.zeros((3, 9))
-    Jyd = np.zeros((3, 9))
-    Jzd = np.zeros((3, 9))
-    Jvp = np.zeros((3, 9))
-    Jvpd = np.zeros((3, 9))
+    Jx = mats[0]
+    Jy = mats[1]
+    Jz = mats[2]
+    Jxd = mats[3]
+    Jyd = mats[4]
+    Jzd = mats[5]
+    Jvp = mats[6]
+    Jvpd = mats[7]
     wx = (-cx, 0.5 * cx, 0.5 * cx)
     wy = (0.0, -1.0 / LP, 1.0 / LP)
-    a = np.empty(3)
-    ad = np.empty(3)
-    col3 = np.empty(3)
-    tmp = np.empty(3)
+    a = vecs[2]
+    ad = vecs[3]
+    col3 = vecs[4]
+    tmp = vecs[5]
     for i in range(3):
         j = (i + 1) % 3
         kk = (i + 2) % 3
@@ -201,20 +270,27 @@ def _dynamics(rhod, P, N, T, sc, JP, Pd, JPd, rs, p):
             Jvp[k, c] += lz * Jz[k, c]
             Jvpd[k, c] += lz * Jzd[k, c]
     # frame rates e_dot = J_e rho_dot
-    exd = np.zeros(3)
-    eyd = np.zeros(3)
-    ezd = np.zeros(3)
+    exd = vecs[6]
+    eyd = vecs[7]
+    ezd = vecs[8]
     for k in range(3):
+        exd[k] = 0.0
+        eyd[k] = 0.0
+        ezd[k] = 0.0
         for c in range(9):
             exd[k] += Jx[k, c] * rhod[c]
             eyd[k] += Jy[k, c] * rhod[c]
             ezd[k] += Jz[k, c] * rhod[c]
     # omega = 1/2 [S(x) Jx + S(y) Jy + S(z) Jz] rho_dot   (5.34, 5.38)
-    Jwp = np.zeros((3, 9))
-    Jwpd = np.zeros((3, 9))
-    ex = R[:, 0].copy()
-    ey = R[:, 1].copy()
-    ez = R[:, 2].copy()
+    Jwp = mats[8]
+    Jwpd = mats[9]
+    ex = vecs[9]
+    ey = vecs[10]
+    ez = vecs[11]
+    for k in range(3):
+        ex[k] = R[k, 0]
+        ey[k] = R[k, 1]
+        ez[k] = R[k, 2]
     for c in range(9):
         for (ev, evd, Je, Jed) in ((ex, exd, Jx, Jxd), (ey, eyd, Jy, Jyd), (ez, ezd, Jz, Jzd)):
             for k in range(3):
@@ -230,14 +306,14 @@ def _dynamics(rhod, P, N, T, sc, JP, Pd, JPd, rs, p):
             _cross(ev, col3, tmp)
             for k in range(3):
                 Jwpd[k, c] += 0.5 * tmp[k]
-    wp = np.zeros(3)
+    wp = vecs[0]
     for k in range(3):
+        wp[k] = 0.0
         for c in range(9):
             wp[k] += Jwp[k, c] * rhod[c]
-    Iw = _axisym(ez, p[I_IPT], p[I_IPA])
-    cols9 = np.arange(9)
-    _acc_body(M, C, g, cols9, Jvp, Jvpd, Jwp, Jwpd, mp, Iw, wp, mp * grav)
-    return M, C, g
+    Iw = mats[14, :, :3]
+    _axisym(ez, p[I_IPT], p[I_IPA], Iw)
+    _acc_body(M, C, g, _ALL_COLS, Jvp, Jvpd, Jwp, Jwpd, mp, Iw, wp, mp * grav, V, B, wk)
 
 
 #: aux entries the dynamics are linear in (with the CoM offsets, geometry and gravity fixed)
@@ -355,16 +431,11 @@ def accel_kernel(q, qd, tau, sim_aux):
     bb = np.empty(3)
     for r in range(3):
         bb[r] = -(Di[r, 0] * Ddr[0] + Di[r, 1] * Ddr[1] + Di[r, 2] * Ddr[2])
-    M, C, g = _dynamics(rhod, P, N, T, sc, JP, Pd, JPd, rs, p)
-    # w = M [0; bb] + C rho_dot + g
-    wv = np.empty(9)
-    for r in range(9):
-        acc = g[r]
-        for k in range(3):
-            acc += M[r, 6 + k] * bb[k]
-        for k in range(9):
-            acc += C[r, k] * rhod[k]
-        wv[r] = acc
+    # w = M [0; bb] + C rho_dot + g, C never formed
+    Rdq = np.zeros(9)
+    for r in range(3):
+        Rdq[6 + r] = bb[r]
+    M, wv = _dynamics_bias(rhod, P, N, T, sc, JP, Pd, JPd, rs, p, Rdq)
     # MR = M R (9x6),  Mr = R^T M R
     MR = np.empty((9, 6))
     for r in range(9):
