@@ -181,9 +181,11 @@ def test_realtime_node_services_diagnostics_and_rejections(fivebar, inline):
         m = ctl.received[-1]
         assert len(m.position) == 2 and stamp_to_ns(m.header.stamp) % 1_000_000 == node.core.stamp0_ns % 1_000_000
         # joint_states.effort is what the amplifiers applied: a commanded effort through the chain
+        # (the received samples first: each was produced by a command already sent; the other way
+        # round, commands sent and applied while the set is computed, ~40 ms here, are missing)
         chain = fivebar.chain
-        applied = {tuple(chain.dac_to_effort(chain.command_effort(e)[0])[0].tolist()) for e in list(ctl.sent)}
         recent = [tuple(x.effort) for x in ctl.received[-50:]]
+        applied = {tuple(chain.dac_to_effort(chain.command_effort(e)[0])[0].tolist()) for e in list(ctl.sent)}
         assert all(e in applied or not any(e) for e in recent) and any(any(e) for e in recent)
         # bad commands over ROS are rejected and counted
         codec = effort_codec(fivebar.model.joint_names, fivebar.model.effort_units)
