@@ -247,14 +247,16 @@ def test_a_running_node_takes_live_gains_and_refuses_the_other_changes_with_the_
     assert res.successful, res
     # the law brings its own gains (the description's)
     assert client.get(c, "controller", "gains.kp", "gains.ki") == ["pid", [525.0, 525.0], [13.0, 13.0]]
+    # the effort-limit switch is live too
+    res = client.set(c, "apply_effort_limit", False)
+    assert res.successful, res
     # start-up only: refused with the reason
-    for name, value in (("apply_effort_limit", False), ("dt", 0.002)):
-        res = client.set(c, name, value)
-        assert not res.successful and res.reason == start_up_only_reason(name), (name, res)
+    res = client.set(c, "dt", 0.002)
+    assert not res.successful and res.reason == start_up_only_reason("dt"), res
     res = client.set(c, "mode", "realtime")                        # read-only: rclpy's own refusal
     assert not res.successful and res.reason == "Trying to set a read-only parameter: mode.", res
     assert client.get(c, "gains.kp", "controller", "mode", "apply_effort_limit", "dt") == [
-        [525.0, 525.0], "pid", "lockstep", True, 0.001]
+        [525.0, 525.0], "pid", "lockstep", False, 0.001]
     res = client.set("/fivebar/forward_kinematics", "input_timeout", 2.0)
     assert not res.successful and res.reason == start_up_only_reason("input_timeout"), res
     assert client.get("/fivebar/forward_kinematics", "input_timeout") == [0.5]

@@ -22,7 +22,7 @@ that ``ros2 param get`` shows it), ``apply_effort_limit`` (saturate to the actua
 limits, flagged in controller_state and counted).  Service ``reset`` (std_srvs/Trigger)
 clears the integral / adaptive estimate of the law in use.
 
-``controller`` and ``gains.*`` are live (:data:`LIVE_PARAMETERS`; the others are read at
+``controller``, ``gains.*`` and ``apply_effort_limit`` are live (:data:`LIVE_PARAMETERS`; the others are read at
 start-up only, ros_plumbing.parameters): a change, one parameter or several in one
 ``set_parameters_atomically``, is completed (a new law brings the description's gains
 of that law for every ``gains.*`` the change does not give; an empty ``gains.*`` is the
@@ -100,7 +100,7 @@ PARAMETERS = params.PIPELINE + (
     *(params.description_array(f"gains.{key}", f"Gain {key} of the law (diagonal or scalar); settable while "
                                "running.", live=True) for key in GAIN_KEYS),
     Param("apply_effort_limit", True, "Saturate the effort to the actuators' effort_limit (flagged and "
-          "counted); the bridge limits it again."),
+          "counted); the bridge limits it again. Settable while running.", live=True),
     Param("dt", 0.001, "Nominal sample period (s), used when two consecutive stamps do not give it.",
           lo=1e-5, hi=0.1),
     params.INPUT_TIMEOUT)
@@ -122,7 +122,7 @@ class ControllerNode(Node):
         limit = values["apply_effort_limit"]
         self.dt_nominal = values["dt"]
         self.input_timeout = values["input_timeout"]
-        effort_limit = self.desc.chain.effort_limit if (limit and self.desc.chain is not None) else None
+        effort_limit = self._effort_limit(limit)
         try:
             self.live = LiveLaw(make_controller(name, m, gains, effort_limit), effort_limit)
         except ConfigError as exc:
@@ -194,6 +194,10 @@ class ControllerNode(Node):
         ctrl.reset()
 
     # ------------------------------------------------------- live parameters
+    def _effort_limit(self, apply: bool):
+        """The saturation of the law's output: the actuators' effort_limit, or None."""
+        return self.desc.chain.effort_limit if (apply and self.desc.chain is not None) else None
+
     def _law_gains(self, name: str, given: dict) -> dict:
         """The gains of law ``name``: the description's, overridden by every non-empty
         gains.* (``given``: the values of a change, else the parameters')."""
@@ -238,7 +242,8 @@ class ControllerNode(Node):
             for key in GAIN_KEYS:
                 if key in gains and key not in taken:
                     raise ConfigError(f"gains.{key}: {name} has no gain {key} (its gains: {', '.join(taken)})")
-            new = self.live.prepare(name, gains)
+            limit = given.get("apply_effort_limit", self.get_parameter("apply_effort_limit").value)
+            new = self.live.prepare(name, gains, self._effort_limit(limit))
             if not np.all(np.isfinite(new.K)):
                 raise ConfigError(f"gains of {name}: a derived gain is not finite")
             self._warm_up(new)
@@ -403,10 +408,12 @@ class ControllerNode(Node):
 
 
 def _show(value) -> str:
-    """A parameter value for the log: a gain as its list, a name as it is."""
+    """A parameter value for the log: a gain as its list, a name or a switch as it is."""
     if value is None:
         return "[]"
-    return value if isinstance(value, str) else str([float(x) for x in value])
+    if isinstance(value, (str, bool)):
+        return str(value)
+    return str([float(x) for x in value])
 
 
 def main(args=None, default_robot: str = "fivebar") -> int:

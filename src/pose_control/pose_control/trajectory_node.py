@@ -127,11 +127,14 @@ class TrajectoryNode(Node):
         self.model = m = self.desc.model
         self.scheduling = "normal"
         spec = dict(self.desc.trajectory)
-        values = declare_parameters(self, OWN_PARAMETERS, {"trajectory.kind": spec.get("kind", "circle"), **{
-            f"trajectory.{key}": float(spec.get(key, math.nan)) for key in SCALAR_KEYS}})
-        kind = values["trajectory.kind"]
+        # the kind first: the description's scalars are the defaults only for its own kind
+        # (another kind starts from nothing: the circle's radius is not a point_to_point field)
+        kind = declare_parameters(self, OWN_PARAMETERS[:1], {"trajectory.kind": spec.get("kind", "circle")})[
+            "trajectory.kind"]
         if kind != spec.get("kind"):
             spec = {"kind": kind}
+        values = declare_parameters(self, OWN_PARAMETERS[1:], {
+            f"trajectory.{key}": float(spec.get(key, math.nan)) for key in SCALAR_KEYS})
         for key in SCALAR_KEYS:
             if not math.isnan(values[f"trajectory.{key}"]):
                 spec[key] = values[f"trajectory.{key}"]

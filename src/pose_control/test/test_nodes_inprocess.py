@@ -1,6 +1,7 @@
 """The pose_control nodes in one process, driven by a lockstep stand-in for the bridge
 (the plant and signal chain of robot_models, no CAN): the ROS path must reproduce the
 compiled in-process simulation sample by sample."""
+import math
 import threading
 
 import numpy as np
@@ -212,14 +213,42 @@ def test_a_refused_change_leaves_the_law_and_the_parameters_as_they_were(ros):
                 ([Parameter("gains.kp", value=[600.0, 600.0]), Parameter("gains.kv", value=[0.0, 1.0])],
                  "gains.kv: must be positive definite (smallest eigenvalue 0)"),
                 # a start-up-only parameter in the change: the existing refusal
-                ([Parameter("gains.kp", value=[600.0, 600.0]), Parameter("apply_effort_limit", value=False)],
-                 "parameter apply_effort_limit is read at start-up only: restart the node to change it")):
+                ([Parameter("gains.kp", value=[600.0, 600.0]), Parameter("dt", value=0.002)],
+                 "parameter dt is read at start-up only: restart the node to change it")):
             res = node.set_parameters_atomically(change)
             assert not res.successful and res.reason == reason, (change, res.reason)
             assert node.live.pending is None and node.ctrl is ctrl and node.ctrl.gains == gains
             assert np.array_equal(node.ctrl.K, K) and _gains(node) == values
         assert node.counts["parameter_changes_refused"] == 8 and node.counts["parameter_changes_applied"] == 0
-        assert node.get_parameter("apply_effort_limit").value is True
+        assert node.get_parameter("dt").value == 0.001
+    finally:
+        node.destroy_node()
+
+
+def test_the_effort_limit_is_switched_at_the_next_sample_and_the_law_goes_on(ros):
+    """apply_effort_limit is live: the law in use is rebuilt with (or without) the actuators'
+    saturation, taken over at the next sample with its internal state (PID's integral)."""
+    node = _with_overrides(ControllerNode, [Parameter("controller", value="pid"), Parameter("mode", value="lockstep")])
+    try:
+        refuse_live_changes(node, node.LIVE_PARAMETERS, node.check_live_change, node.complete_live_change)
+        limit = DESC.chain.effort_limit
+        assert np.array_equal(node.ctrl.effort_limit, limit)
+        node.ctrl.z[:] = [1e-3, -2e-3]                 # an integral the switch must keep
+        res = node.set_parameters([Parameter("apply_effort_limit", value=False)])[0]
+        assert res.successful, res.reason
+        assert np.array_equal(node.ctrl.effort_limit, limit) and node.live.pending is not None   # at the next sample
+        node._apply_pending(5_000_000)
+        assert node.ctrl.effort_limit is None and node.ctrl.name == "pid"
+        assert node.ctrl.z.tolist() == [1e-3, -2e-3]
+        assert node.last_parameter_change == "apply_effort_limit: True -> False at the sample stamped 5000000 ns"
+        # a later law switch keeps the choice; switching it back on restores the saturation
+        assert node.set_parameters([Parameter("controller", value="pd")])[0].successful
+        node._apply_pending(6_000_000)
+        assert node.ctrl.name == "pd" and node.ctrl.effort_limit is None
+        assert node.set_parameters([Parameter("apply_effort_limit", value=True)])[0].successful
+        node._apply_pending(7_000_000)
+        assert np.array_equal(node.ctrl.effort_limit, limit)
+        assert node.counts["parameter_changes_applied"] == 3
     finally:
         node.destroy_node()
 
@@ -258,6 +287,18 @@ def test_bad_parameters_name_the_parameter(ros):
                        r"trajectory\.move_time; point_to_point takes start, goal, move_time \(optional: duration\)$"):
         _with_overrides(TrajectoryNode, [Parameter("trajectory.kind", value="point_to_point"),
                                          Parameter("trajectory.goal", value=[0.0, 0.15])])
+    # another kind than the description's (a circle): its radius, omega, kappa are not defaults
+    # of a point_to_point, whose own fields are enough
+    pose = [0.0, 0.127]                                    # the five-bar's start (test_stack's goals)
+    node = _with_overrides(TrajectoryNode, [Parameter("trajectory.kind", value="point_to_point"),
+                                            Parameter("trajectory.start", value=pose),
+                                            Parameter("trajectory.goal", value=pose),
+                                            Parameter("trajectory.move_time", value=0.05)])
+    try:
+        assert type(node.traj).__name__ == "PointToPoint"
+        assert math.isnan(node.get_parameter("trajectory.radius").value)
+    finally:
+        node.destroy_node()
 
 
 @pytest.mark.parametrize("mode, given, expected", [("realtime", None, 40), ("lockstep", None, 0),

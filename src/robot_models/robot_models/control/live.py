@@ -13,7 +13,8 @@ one).  What the new law starts with:
   effort of the switch sample is the new law's at the measured state, and the jump from
   what the old law would have given there is exactly the difference of the two laws at
   that state, nothing from a stale integral or estimate;
-* **the same law with new gains**: its internal state goes on (PID's integral clamped to
+* **the same law with new gains** (or with the effort saturation switched on or off):
+  its internal state goes on (PID's integral clamped to
   the new ``integral_limit``, the estimate projected onto the new ``theta_min`` /
   ``theta_max`` box), except that a new ``theta0`` restarts the estimate from it; the
   effort then changes by the new gains times the same errors and state, no more.
@@ -28,6 +29,10 @@ import numpy as np
 from .controllers import PoseController, make_controller
 
 
+#: :meth:`LiveLaw.prepare`'s default: the effort limit in use
+KEEP = object()
+
+
 class LiveLaw:
     """The law in use (:attr:`ctrl`) and the change waiting for the next sample."""
 
@@ -37,10 +42,12 @@ class LiveLaw:
         self.pending: PoseController | None = None
         self.pending_what: list[str] = []     # what each accepted change was, for the log
 
-    def prepare(self, name: str, gains: dict) -> PoseController:
-        """The law ``name`` with ``gains``, validated as at start-up (ConfigError otherwise);
+    def prepare(self, name: str, gains: dict, effort_limit=KEEP) -> PoseController:
+        """The law ``name`` with ``gains`` (and ``effort_limit``: the saturation, None for
+        none; by default the one in use), validated as at start-up (ConfigError otherwise);
         nothing changes here."""
-        return make_controller(name, self.ctrl.model, gains, self.effort_limit)
+        limit = self.effort_limit if effort_limit is KEEP else effort_limit
+        return make_controller(name, self.ctrl.model, gains, limit)
 
     def request(self, new: PoseController, what: str) -> None:
         """``new`` replaces the law at the next :meth:`swap`.  A later request before that
@@ -59,6 +66,7 @@ class LiveLaw:
         self.pending, self.pending_what = None, []
         carry_state(old, new)
         self.ctrl = new
+        self.effort_limit = new.effort_limit
         return old, what
 
 
