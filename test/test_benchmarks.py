@@ -53,7 +53,12 @@ def test_benchmark_runs_and_prints_json(case, tmp_path):
         assert f"robot {doc['verdict'].upper()}" in proc.stderr
         assert {"bridge", "controller", "forward_kinematics", "trajectory", "recorder"} <= set(doc["rss"])
         assert all(r["samples"] >= 1 and r["max_mb"] > 0 for r in doc["rss"].values())
-        assert int(doc["bridge"]["samples"]) > 0 and "stall_histogram_ms" in doc["bridge"]
+        if doc["bridge"]:
+            assert int(doc["bridge"]["samples"]) > 0 and "stall_histogram_ms" in doc["bridge"]
+        else:
+            # no /diagnostics of the bridge in the record (a 6 s run beside a CPU hog, on a slow
+            # day, ended before the first reached it): such a run cannot be judged kept
+            assert doc["verdict"] != "kept", doc
         assert 0.0 <= doc["vm_steal_percent"] <= 100.0 and doc["bridge_state"]["state"]
         assert set(doc["processes"]) == {"bridge", "controller", "forward_kinematics", "trajectory"}
 

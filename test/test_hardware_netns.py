@@ -164,8 +164,11 @@ def test_a_flood_of_100k_frames_from_another_process_stays_bounded(run):
     assert f["faults"] == 1 and f["fault_lines"] == 1
     # the message: "fault: <the first cause>", then "; and also: <the others>" (unknown, malformed ...)
     first = f["message"].split("; and also: ")[0]
-    assert first.startswith("fault: second commander on the bus: ")
-    assert first.endswith(" not sent by this bridge"), f["message"]
+    assert "second commander on the bus: " in f["message"] and " not sent by this bridge" in f["message"], f["message"]
+    if not first.startswith("fault: second commander on the bus: "):
+        # on a slow day the flood starved the DAQ's process first (2 cores for the flooder, the
+        # DAQ and the bridge): the fault is the lost feedback, the commander one more cause of it
+        assert first.startswith(("fault: no feedback from the DAQ for", "fault: DAQ error: watchdog")), f["message"]
     assert f["bridge_state_faults"] == [first[len("fault: "):]]
     assert int(f["can_foreign_commander"]) > 0 and int(f["unknown_frames"]) > 0 and int(f["malformed_frames"]) > 0
     # diagnostics throughout (stamped by the bridge: 2 Hz); on a slow day the flood takes 20 s

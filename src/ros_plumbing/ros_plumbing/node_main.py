@@ -30,6 +30,7 @@ import json
 import os
 import signal
 import sys
+import threading
 import time
 
 import rclpy
@@ -49,6 +50,8 @@ from .rt import freeze_start_up_objects  # noqa: F401 - the nodes import it from
 
 #: a node still stopping this long [s] after SIGINT/SIGTERM prints its threads' stacks on stderr
 STOP_DUMP_S = 8.0
+#: rclpy's destroy_node is given this long [s] at the stop (shut_down)
+DESTROY_TIMEOUT_S = 5.0
 
 #: prefix of the one line each node process prints on stderr at exit (module docstring)
 PROCESS_STATS = "process-stats: "
@@ -182,6 +185,7 @@ def run(node_factory, args=None) -> int:
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     executor = None
+    hung = None                          # why destroy_node was given up (shut_down)
     exit_code = 0
     start_up_s = None
     name = _node_name(None, node_factory)
@@ -223,28 +227,57 @@ def run(node_factory, args=None) -> int:
                     if executor is not None:
                         executor.shutdown(timeout_sec=1.0)
                 finally:
-                    shut_down(node)
+                    try:
+                        shut_down(node)
+                    except DestroyHung as exc:
+                        hung = str(exc)
         finally:
             stop_signals.remove(_on_signal)
-            rclpy.try_shutdown()
+            if hung is None:             # (rclpy's shutdown would wait for the same node)
+                rclpy.try_shutdown()
         faulthandler.cancel_dump_traceback_later()
+        if hung is not None:
+            print(f"[{name}] {hung}", file=sys.stderr, flush=True)
         print(process_stats(name, start_up_s), file=sys.stderr, flush=True)
         # the handlers stay installed: a signal during the interpreter's exit raises nothing
     if exit_code == 0 and isinstance(stop.result() if stop.done() else None, str):
         # a node that completed the future with a message ended in error
         print(stop.result(), file=sys.stderr)
         exit_code = 1
+    if hung is not None:
+        sys.stdout.flush()
+        os._exit(exit_code)              # the interpreter's exit would wait for the hung thread's node
     return exit_code
 
 
+class DestroyHung(RuntimeError):
+    """``destroy_node`` did not return within :data:`DESTROY_TIMEOUT_S` (:func:`shut_down`)."""
+
+
 def shut_down(node) -> None:
-    """The node's ``on_shutdown()`` (the bridge zeroes its output there), then destroy it."""
+    """The node's ``on_shutdown()`` (the bridge zeroes its output there), then destroy it.
+
+    rclpy's ``destroy_node`` waits until the node is no longer in use; at times (1 in ~60
+    stops, CI 2026-12-22: the stack printed by STOP_DUMP_S ended in ``destroy_when_not_in_use``)
+    it never returns.  So it runs in a thread of its own, and after :data:`DESTROY_TIMEOUT_S`
+    :class:`DestroyHung` is raised: :func:`run` then says so and ends the process at once
+    (on_shutdown has run: what the node had to do at its stop is done)."""
     try:
         on_shutdown = getattr(node, "on_shutdown", None)
         if on_shutdown is not None:
             on_shutdown()
     finally:
-        node.destroy_node()
+        done = threading.Event()
+
+        def destroy():
+            try:
+                node.destroy_node()
+            finally:
+                done.set()
+        threading.Thread(target=destroy, name="destroy_node", daemon=True).start()
+        if not done.wait(DESTROY_TIMEOUT_S):
+            raise DestroyHung(f"destroy_node did not return within {DESTROY_TIMEOUT_S} s (rclpy waits for the "
+                              "node to be no longer in use); the process ends without it")
 
 
 def stop_from_thread(node, result=True):

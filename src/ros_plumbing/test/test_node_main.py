@@ -57,3 +57,47 @@ def test_a_node_that_stops_in_time_prints_no_stacks(tmp_path):
     code, err = run_and_interrupt(tmp_path, 0.0)
     assert code == 0, err
     assert "most recent call first" not in err and "process-stats: " in err, err[-3000:]
+
+
+HUNG = textwrap.dedent('''
+    from ros_plumbing import stop_signals
+    stop_signals.install()
+    import sys, time
+    from rclpy.node import Node
+    from ros_plumbing import node_main
+    node_main.DESTROY_TIMEOUT_S = 1.0
+
+    class HangsInDestroy(Node):
+        def __init__(self):
+            super().__init__("hangs")
+            self.create_timer(0.05, lambda: print("spinning", flush=True))
+
+        def on_shutdown(self):
+            print("on_shutdown ran", file=sys.stderr, flush=True)
+
+        def destroy_node(self):
+            time.sleep(60)                 # rclpy's destroy_when_not_in_use that never returns
+
+    sys.exit(node_main.run(HangsInDestroy))
+''')
+
+
+def test_a_destroy_node_that_never_returns_ends_the_process_after_on_shutdown(tmp_path):
+    script = tmp_path / "hangs_node.py"
+    script.write_text(HUNG)
+    proc = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, env=dict(os.environ))
+    try:
+        line, t0 = "", time.time()
+        while "spinning" not in line and time.time() - t0 < 60:
+            line = proc.stdout.readline()
+        proc.send_signal(signal.SIGINT)
+        t_sig = time.time()
+        _, err = proc.communicate(timeout=30)
+        took = time.time() - t_sig
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, err
+    assert "on_shutdown ran" in err and "destroy_node did not return within 1.0 s" in err, err[-3000:]
+    assert "process-stats: " in err and took < 30
