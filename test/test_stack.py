@@ -2,6 +2,7 @@
 kinematics, trajectory and controller, against the in-process simulation."""
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -433,23 +434,40 @@ def test_killed_controller_zeroes_the_output_and_a_new_one_needs_enable(tmp_path
         print(f"--- bridge:\n{log[-3000:]}")
         raise AssertionError(f"the stack never drove the robot {result['not_driving']}, and the bridge's log "
                              f"does not say why ({enables} enables, {stops} timeouts)")
-    print(f"output zero {result['zero_after_ns'] / 1e6:.2f} ms after the last command was applied "
+    print(f"the watcher saw the output zero {result['zero_after_ns'] / 1e6:.2f} ms after the last command it saw applied "
           f"(timeout {timeout_s * 1e3} ms); enable calls until driving: {result.get('first_enables')} at the "
           f"start, {result.get('enables')} after the restart, after {len(result['refusals'])} refused while the "
           f"killed controller was still in the graph: {result['refusals'][:1]}")
     assert result["latched_zero"] and result["enable"] and result["driving_again"], {k: v for k, v in result.items() if k != "new"}
     assert all(m.startswith("enable refused: 2 publishers on /fivebar/effort_command") for m in result["refusals"])
     assert codes == [0] * len(codes)
-    # timeout + one cycle; + one more where two successive commands quantise to the same DAC
-    # codes (the application sample found from the held effort is then one cycle early)
-    limit_ns = (timeout_s + 0.002) * 1e9 + 1e5
-    if result.get("watcher_missed") and result["zero_after_ns"] > limit_ns:
-        # the watcher saw no sample between the last command and the first zero it saw: the
-        # zero came at that sample or earlier, which does not tell whether it came in time
-        pytest.skip(f"the watcher (normal priority) missed every joint_states sample from the last command to "
-                    f"the first zero it saw, {result['zero_after_ns'] / 1e6:.1f} ms later: the time to zero "
-                    "output is not judged on this machine now (test_bridge_core judges it on the bridge's clock)")
-    assert result["zero_after_ns"] <= limit_ns, result
+    # the time to zero on the bridge's own clock, from its log (the first timeout after the
+    # enable that drove): the last command's age at the sample that zeroed and at the sample
+    # before.  The watcher's figure above is printed, not judged: it is an upper bound only if
+    # the watcher received the killed controller's last commands, and on a loaded machine its
+    # subscription drops some (measured 262 ms from the watcher against 20.2 ms from the bridge)
+    log = output(bridge, 2_000_000).splitlines()
+    driving_from = [i for i, line in enumerate(log) if "enable: enabled" in line][result["first_enables"] - 1]
+    event = next(line for line in log[driving_from:] if "timeout: no fresh command" in line)
+    ages = re.search(r"the last one ([\d.]+) ms before this sample(?:, ([\d.]+) ms at the previous sample)?", event)
+    print(f"the bridge: {event.strip()}")
+    assert ages, event
+    # no age at the previous sample: that sample came before the last command itself, so the
+    # loop did not tick from then to the zero (a stop, judged below as one)
+    at_zero_ms = float(ages[1])
+    before_ms = float(ages[2]) if ages[2] is not None else None
+    # it zeroed at the first sample past the timeout: the sample before was within it
+    assert before_ms is None or before_ms <= timeout_s * 1e3 + 0.05, event
+    gap_ms = at_zero_ms - (before_ms if before_ms is not None else 0.0)
+    if before_ms is None or gap_ms > 2.0:
+        # the bridge's loop was stopped between those two samples (it ticks every 1 ms when it
+        # runs): the zero came at its first sample after the stop, which is all the bridge can
+        # do; the DAQ's own watchdog is what covers a stopped bridge (test_device.py)
+        pytest.skip(f"the bridge's loop was stopped for {gap_ms:.1f} ms or more right after the last "
+                    f"command ({event.strip()}): it zeroed at its first sample after the stop; the time to zero is "
+                    "not judged on this machine now")
+    # timeout + one cycle, + up to one more for a sample that started late (not a stop)
+    assert at_zero_ms <= timeout_s * 1e3 + 2.1, event
 
 
 def test_out_of_workspace_trajectory_stops_the_node_and_no_command_is_sent(tmp_path):

@@ -262,6 +262,7 @@ class BridgeCore:
         self._held_seq = 0
         self._last_cmd_stamp: int | None = None
         self._last_cmd_mono: int | None = None
+        self._prev_prepare_mono: int | None = None   # the previous sample's _prepare time (timeout report)
         # DAC codes as lists, never modified once made: a new set is a new list
         self._zero_codes = [0] * self.n
         self._out_codes = self._zero_codes
@@ -940,12 +941,19 @@ class BridgeCore:
                     self._event(logging.WARNING, self.reason)
                 else:
                     self._enable_locked(before_sync=True)
+        prev_now, self._prev_prepare_mono = self._prev_prepare_mono, now
         if self.state == ENABLED and not self.cfg.lockstep:
             ref = self._last_cmd_mono if self._last_cmd_mono is not None else self._enable_mono
             if now - ref > self._timeout_ns:
                 self.c["timeouts"] += 1
                 self._held_effort = None
-                self._set_state(TIMEOUT, f"timeout: no fresh command for {self.cfg.command_timeout} s, "
+                # both ages, so that a reader can tell a late loop (the previous sample was
+                # already past the timeout: never, it would have zeroed there) from a stalled
+                # one (the previous sample was within it, and this one came long after)
+                before = (f", {(prev_now - ref) / 1e6:.1f} ms at the previous sample"
+                          if prev_now is not None and prev_now >= ref else "")
+                self._set_state(TIMEOUT, f"timeout: no fresh command for {self.cfg.command_timeout} s "
+                                         f"(the last one {(now - ref) / 1e6:.1f} ms before this sample{before}), "
                                          "zero output", level=logging.WARNING)
         if not self._sent_since_tick:
             self._send_set(self._hold_codes(), self._held_seq)

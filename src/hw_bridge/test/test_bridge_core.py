@@ -58,6 +58,34 @@ def test_command_is_sent_on_arrival_and_held_until_the_timeout(rt):
     assert core.snapshot()["counters"]["resumes"] == 1
 
 
+def test_the_timeout_report_tells_a_stalled_loop_from_a_late_check(rt):
+    """The timeout event gives the command's age at the sample that zeroed and at the
+    sample before, so a stop of the loop (the previous sample still within the timeout,
+    this one long after) can be told from a check that came late (never: the previous
+    sample would then have zeroed)."""
+    import re
+    core, dev, sniffer, clock, step = rt(command_timeout=0.005)
+    step(2)
+    clock.advance(0.0002)
+    core.submit(core.stamp_of(1), np.ones(6))
+    step(6)
+    assert core.state_name == "enabled"           # samples 0 ... 5 ms after the command
+    step(1)
+    ages = re.search(r"the last one ([\d.]+) ms before this sample, ([\d.]+) ms at the previous sample", core.reason)
+    assert core.state_name == "timeout" and ages, core.reason
+    assert (float(ages[1]), float(ages[2])) == pytest.approx((6.0, 5.0), abs=0.05)
+    # a loop stopped for 300 ms right after a command: it zeroes at its first sample after
+    core.submit(core.stamp_of(core.k), np.ones(6))
+    assert core.state_name == "enabled"
+    step(1)
+    clock.advance(0.3)
+    step(1)
+    ages = re.search(r"the last one ([\d.]+) ms before this sample, ([\d.]+) ms at the previous sample", core.reason)
+    assert core.state_name == "timeout" and ages, core.reason
+    assert float(ages[1]) == pytest.approx(301.0, abs=0.05) and float(ages[2]) <= 5.0
+    assert last_set(sniffer) == [0] * 6
+
+
 def test_timeout_latch_needs_enable(rt):
     core, dev, sniffer, clock, step = rt(command_timeout=0.003, timeout_latch=True)
     step(2)                                   # realtime auto-enable follows the first sample
