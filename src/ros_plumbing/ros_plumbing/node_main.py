@@ -46,6 +46,7 @@ except ImportError:  # pragma: no cover
 
 
 from . import stalls, stop_signals
+from .exit_timer import ExitTimer
 from .rt import freeze_start_up_objects  # noqa: F401 - the nodes import it from here
 
 #: a node still stopping this long [s] after SIGINT/SIGTERM prints its threads' stacks on stderr
@@ -228,7 +229,7 @@ def run(node_factory, args=None) -> int:
                         executor.shutdown(timeout_sec=1.0)
                 finally:
                     try:
-                        shut_down(node)
+                        shut_down(node, 1 if isinstance(stop.result() if stop.done() else None, str) else 0)
                     except DestroyHung as exc:
                         hung = str(exc)
         finally:
@@ -254,20 +255,31 @@ class DestroyHung(RuntimeError):
     """``destroy_node`` did not return within :data:`DESTROY_TIMEOUT_S` (:func:`shut_down`)."""
 
 
-def shut_down(node) -> None:
+def shut_down(node, code: int = 0) -> None:
     """The node's ``on_shutdown()`` (the bridge zeroes its output there), then destroy it.
 
     rclpy's ``destroy_node`` waits until the node is no longer in use; at times (1 in ~60
     stops, CI 2026-12-22: the stack printed by STOP_DUMP_S ended in ``destroy_when_not_in_use``)
     it never returns.  So it runs in a thread of its own, and after :data:`DESTROY_TIMEOUT_S`
     :class:`DestroyHung` is raised: :func:`run` then says so and ends the process at once
-    (on_shutdown has run: what the node had to do at its stop is done)."""
+    (on_shutdown has run: what the node had to do at its stop is done).  When the hung
+    call keeps the GIL (CI 2026-12-22 again: the main thread's wait timed out and never
+    ran on), nothing in Python can act: then faulthandler prints every thread's stack
+    half a second later and an :class:`~ros_plumbing.exit_timer.ExitTimer` ends the
+    process with ``code`` one second later, without the interpreter."""
     try:
         on_shutdown = getattr(node, "on_shutdown", None)
         if on_shutdown is not None:
             on_shutdown()
     finally:
         done = threading.Event()
+        try:
+            guard = ExitTimer(DESTROY_TIMEOUT_S + 1.0, code)
+        except OSError as exc:       # pragma: no cover - timer_create refused (not seen here)
+            guard = None
+            print(f"[{node.get_name()}] no exit timer for the stop ({exc}): a destroy_node that hangs with the "
+                  "GIL held is not ended", file=sys.stderr, flush=True)
+        faulthandler.dump_traceback_later(DESTROY_TIMEOUT_S + 0.5, repeat=False, file=sys.stderr, exit=False)
 
         def destroy():
             try:
@@ -278,6 +290,9 @@ def shut_down(node) -> None:
         if not done.wait(DESTROY_TIMEOUT_S):
             raise DestroyHung(f"destroy_node did not return within {DESTROY_TIMEOUT_S} s (rclpy waits for the "
                               "node to be no longer in use); the process ends without it")
+        faulthandler.cancel_dump_traceback_later()
+        if guard is not None:
+            guard.cancel()
 
 
 def stop_from_thread(node, result=True):

@@ -6,6 +6,8 @@ import sys
 import textwrap
 import time
 
+import pytest
+
 NODE = textwrap.dedent('''
     from ros_plumbing import stop_signals
     stop_signals.install()
@@ -76,16 +78,25 @@ HUNG = textwrap.dedent('''
             print("on_shutdown ran", file=sys.stderr, flush=True)
 
         def destroy_node(self):
-            time.sleep(60)                 # rclpy's destroy_when_not_in_use that never returns
+            # rclpy's destroy_when_not_in_use that never returns: with the GIL released
+            # (time.sleep) or kept (a C call through PyDLL, as rclpy's binding does)
+            if sys.argv[1] == "gil":
+                import ctypes
+                ctypes.PyDLL(None).sleep(60)
+            time.sleep(60)
 
     sys.exit(node_main.run(HangsInDestroy))
 ''')
 
 
-def test_a_destroy_node_that_never_returns_ends_the_process_after_on_shutdown(tmp_path):
+@pytest.mark.parametrize("gil", ["released", "gil"])
+def test_a_destroy_node_that_never_returns_ends_the_process_after_on_shutdown(tmp_path, gil):
+    """A destroy_node that hangs ends with exit code 0 after on_shutdown: said so by the
+    Python watchdog, or, when the hung call keeps the GIL (nothing in Python runs again),
+    by faulthandler's stacks and then the exit timer (ros_plumbing.exit_timer)."""
     script = tmp_path / "hangs_node.py"
     script.write_text(HUNG)
-    proc = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+    proc = subprocess.Popen([sys.executable, str(script), gil], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, env=dict(os.environ))
     try:
         line, t0 = "", time.time()
@@ -99,5 +110,36 @@ def test_a_destroy_node_that_never_returns_ends_the_process_after_on_shutdown(tm
         if proc.poll() is None:
             proc.kill()
     assert proc.returncode == 0, err
-    assert "on_shutdown ran" in err and "destroy_node did not return within 1.0 s" in err, err[-3000:]
-    assert "process-stats: " in err and took < 30
+    assert "on_shutdown ran" in err and took < 30, err[-3000:]
+    if gil == "gil":
+        assert "Timeout (0:00:01.500000)!" in err and "in destroy_node" in err, err[-3000:]
+        assert "process-stats: " not in err, err[-3000:]       # no Python ran after the hang
+    else:
+        assert "destroy_node did not return within 1.0 s" in err and "process-stats: " in err, err[-3000:]
+
+
+EXIT = textwrap.dedent('''
+    import ctypes, sys, threading, time
+    from ros_plumbing.exit_timer import ExitTimer
+    timer = ExitTimer(0.3, int(sys.argv[1]))
+    if sys.argv[2] == "cancel":
+        timer.cancel()
+        time.sleep(1.0)
+        print("still running", flush=True)
+        sys.exit(7)
+    threading.Thread(target=lambda: print("a Python thread ran", flush=True)).start()
+    ctypes.PyDLL(None).sleep(60)       # keeps the GIL: no Python runs from here on
+    print("woke", flush=True)
+''')
+
+
+@pytest.mark.parametrize("code, then", [(0, "hang"), (3, "hang"), (0, "cancel")])
+def test_the_exit_timer_ends_a_process_whose_python_cannot_run(tmp_path, code, then):
+    script = tmp_path / "exit_timer.py"
+    script.write_text(EXIT)
+    proc = subprocess.run([sys.executable, str(script), str(code), then], capture_output=True, text=True, timeout=50,
+                          env=dict(os.environ))
+    if then == "cancel":
+        assert proc.returncode == 7 and "still running" in proc.stdout, (proc.returncode, proc.stdout, proc.stderr)
+    else:
+        assert proc.returncode == code and "woke" not in proc.stdout, (proc.returncode, proc.stdout, proc.stderr)
