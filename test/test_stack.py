@@ -1,6 +1,7 @@
 """The whole ROS 2 stack as separate processes: bridge (sim backend), forward
 kinematics, trajectory and controller, against the in-process simulation."""
 import json
+import math
 import os
 import re
 import signal
@@ -640,6 +641,30 @@ class Probe:
         return self.wait(lambda: next((d for d in self.goal_status[mark:] if d["status"] == status), None),
                          timeout, f"goal_status {status}")
 
+    def set_parameters(self, node, values: dict, timeout=30.0):
+        """What ``ros2 param set`` does for several parameters at once: the node's
+        set_parameters_atomically service; its SetParametersResult."""
+        from rcl_interfaces.srv import SetParametersAtomically
+        from rclpy.parameter import Parameter
+        client = self.node.create_client(SetParametersAtomically, f"{node}/set_parameters_atomically")
+        self.wait(lambda: client.service_is_ready(), timeout, f"{node}/set_parameters_atomically")
+        req = SetParametersAtomically.Request(parameters=[Parameter(k, value=v).to_parameter_msg()
+                                                          for k, v in values.items()])
+        fut = client.call_async(req)
+        self.wait(fut.done, timeout, f"the answer of {node}/set_parameters_atomically")
+        return fut.result().result
+
+    def get_parameters(self, node, *names, timeout=30.0) -> dict:
+        """What ``ros2 param get`` shows: the values by name (arrays as lists)."""
+        from rcl_interfaces.srv import GetParameters
+        from rclpy.parameter import parameter_value_to_python
+        client = self.node.create_client(GetParameters, f"{node}/get_parameters")
+        self.wait(lambda: client.service_is_ready(), timeout, f"{node}/get_parameters")
+        fut = client.call_async(GetParameters.Request(names=list(names)))
+        self.wait(fut.done, timeout, f"the answer of {node}/get_parameters")
+        values = [parameter_value_to_python(v) for v in fut.result().values]
+        return {k: v if isinstance(v, (str, bool, int, float)) or v is None else list(v) for k, v in zip(names, values)}
+
     def newest_pose(self, after=-1):
         """(stamp, pose) of the newest pose sample, once there is one stamped after ``after``."""
         stamp = self.wait(lambda: self.pose and max(self.pose) > after and max(self.pose), 30, "a pose sample")
@@ -1160,3 +1185,149 @@ def test_a_goal_pose_reaches_the_hexapod_in_its_zyx_angles(tmp_path):
     band = friction_deadband(goal, "hexapod")
     print(f"Hexapod goal planned in {got['accepted']['move_time']:.3f} s; held {err} from it (deadband {band})")
     assert np.all(err < band), (err, band)
+
+
+def test_a_live_trajectory_change_moves_to_the_new_path_and_runs_it_and_a_refused_one_changes_nothing(tmp_path):
+    """Lockstep five-bar holding a goal, (0.01, 0.13), after a point-to-point path.  Changes
+    of trajectory.* through set_parameters_atomically, as ``ros2 param set`` sends them: a
+    circle that leaves the workspace, a radius for the point-to-point path (not one of its
+    fields) and an unknown kind are refused with the reason, the parameters and the robot
+    stay as they were; ``kind: circle, duration: 1`` is accepted: a planned move to the
+    circle's start (within motion_limits, continuous), then the description's circle,
+    reference for reference the in-process one from the sample goal_status names, tracked;
+    ``ros2 param get`` shows the circle's values."""
+    from robot_models.trajectories import make_trajectory
+
+    domain, start, node = 65, (0.0, 0.127), "/fivebar/trajectory"
+    desc = load_description("fivebar")
+    n, lim = desc.model.n, desc.motion_limits
+    probe, stack = holding_stack(tmp_path, domain, "fivebar", start)
+    names = ("trajectory.kind", "trajectory.radius", "trajectory.duration", "trajectory.start",
+             "trajectory.goal", "trajectory.move_time")
+    got = {}
+
+    def change(values, status):
+        with probe.lock:
+            mark = len(probe.goal_status)
+        result = probe.set_parameters(node, values)
+        return result, probe.goal_event(mark, status)
+
+    def scenario():
+        wait_holding(probe, stack)
+        _, mark = probe.send_goal([0.01, 0.13], "accepted")
+        probe.goal_event(mark, "reached")
+        got["before"] = probe.get_parameters(node, *names)
+        with probe.lock:
+            got["refusals_from"] = max(probe.cstate)
+        got["outside"] = change({"trajectory.kind": "circle", "trajectory.radius": 0.12,
+                                 "trajectory.center": [0.12, 0.127]}, "refused")
+        got["field"] = change({"trajectory.radius": 0.05}, "refused")
+        got["kind"] = probe.set_parameters(node, {"trajectory.kind": "foo"})
+        got["after_refusals"] = probe.get_parameters(node, *names)
+        settled_pose(probe, 100)
+        with probe.lock:
+            got["from"] = max(probe.cstate)
+            got["held"] = [d[4 * n:5 * n].tolist() for s, d in sorted(probe.cstate.items())
+                           if got["refusals_from"] <= s <= got["from"]]
+        got["accepted"] = change({"trajectory.kind": "circle", "trajectory.duration": 1.0}, "accepted")
+        with probe.lock:
+            mark = len(probe.goal_status)
+        got["started"] = probe.goal_event(mark - 1, "reached", 60)
+        probe.wait(lambda: probe.trajectory().state == "finished" and probe.cstate
+                   and max(probe.cstate) >= got["started"]["path_start_ns"] + 1_100_000_000, 120,
+                   "the circle finished")
+        got["after"] = probe.get_parameters(node, *names, "trajectory.center")
+        with probe.lock:
+            got["cstate"] = {s: d.copy() for s, d in probe.cstate.items() if s >= got["from"]}
+
+    run_and_stop(probe, stack, scenario)
+    assert got["before"]["trajectory.kind"] == "point_to_point", got["before"]
+    res, ev = got["outside"]
+    assert not res.successful and res.reason == ev["reason"], (res, ev)
+    assert res.reason.startswith("new path: trajectory: t = ") and ("workspace" in res.reason or "reach" in res.reason
+                                                                    or "singular" in res.reason), res.reason
+    res, ev = got["field"]
+    assert not res.successful and "radius" in res.reason, res.reason
+    assert not got["kind"].successful and "foo" in got["kind"].reason, got["kind"].reason
+    assert repr(got["after_refusals"]) == repr(got["before"]), (got["after_refusals"], got["before"])   # NaN
+    # the reference held the goal, exactly, from before the refusals to after them
+    assert len(got["held"]) > 100 and all(c == [0.01, 0.13] for c in got["held"]), got["held"][:3]
+    res, ev = got["accepted"]
+    assert res.successful, res.reason
+    assert ev["goal"] == [0.0, 0.127] and ev["move_time"] > 0, ev
+    after = got["after"]
+    assert after["trajectory.kind"] == "circle" and after["trajectory.duration"] == 1.0, after
+    assert after["trajectory.radius"] == 0.04 and after["trajectory.start"] == [] and after["trajectory.center"] == []
+    assert math.isnan(after["trajectory.move_time"]), after
+    # the references: continuous from the held pose through the move onto the circle
+    stamps = sorted(got["cstate"])
+    chi_d = np.array([got["cstate"][s][4 * n:5 * n] for s in stamps])
+    steps = np.abs(np.diff(chi_d, axis=0)).max(axis=0)
+    assert np.all(np.diff(stamps) == 1_000_000), "a sample is missing from controller_state"
+    assert np.all(steps <= lim.velocity * 1e-3 * 1.001), steps
+    s0 = got["started"]["path_start_ns"]
+    circle = make_trajectory(dict(desc.trajectory, duration=1.0), n)
+    run = [(s, c) for s, c in zip(stamps, chi_d) if s0 <= s <= s0 + 1_000_000_000]
+    assert len(run) == 1001, len(run)
+    want = np.array([circle.sample((s - s0) * 1e-9)[0] for s, _ in run])
+    np.testing.assert_allclose(np.array([c for _, c in run]), want, rtol=0, atol=1e-12)
+    e = np.array([got["cstate"][s][:n] for s in stamps])
+    move_s = (s0 - stamps[0]) * 1e-9
+    print(f"refused: {got['outside'][0].reason} | {got['field'][0].reason} | {got['kind'].reason}; move to the "
+          f"circle's start {ev['move_time']:.3f} s (from the change to the path {move_s:.3f} s), largest reference "
+          f"step {steps * 1e3} mm, largest tracking error {np.abs(e).max(axis=0) * 1e3} mm")
+    assert np.abs(e).max() < 2e-3, np.abs(e).max(axis=0)
+
+
+def test_the_hexapod_takes_its_experiment_again_live_after_a_goal(tmp_path):
+    """Lockstep Hexapod holding a goal off its home pose after a point-to-point path:
+    ``trajectory.kind: ramped_harmonic, trajectory.duration: 2`` (the description's
+    experiment, shortened) is accepted; the robot moves back to the experiment's start
+    (home) and runs it, reference for reference the in-process one from the sample
+    goal_status names, continuous in between, tracked within 1 mm / 1 mrad."""
+    from robot_models.trajectories import make_trajectory
+
+    domain, node = 63, "/hexapod/trajectory"
+    home = (0.0, 0.0, 0.42526299525972067, 0.0, 0.0, 0.0)
+    desc = load_description("hexapod")
+    n, lim = desc.model.n, desc.motion_limits
+    probe, stack = holding_stack(tmp_path, domain, "hexapod", home)
+    got = {}
+
+    def scenario():
+        wait_holding(probe, stack)
+        _, mark = probe.send_goal([0.004, -0.003, 0.43, 0.01, 0.0, -0.01], "accepted")
+        probe.goal_event(mark, "reached", 60)
+        with probe.lock:
+            got["from"], mark = max(probe.cstate), len(probe.goal_status)
+        got["result"] = probe.set_parameters(node, {"trajectory.kind": "ramped_harmonic",
+                                                    "trajectory.duration": 2.0})
+        got["accepted"] = probe.goal_event(mark, "accepted")
+        got["started"] = probe.goal_event(mark, "reached", 60)
+        end = got["started"]["path_start_ns"] + 2_000_000_000
+        probe.wait(lambda: probe.cstate and max(probe.cstate) >= end, 120, "the experiment run")
+        got["kind"] = probe.get_parameters(node, "trajectory.kind", "trajectory.kappa")
+        with probe.lock:
+            got["cstate"] = {s: d.copy() for s, d in probe.cstate.items() if got["from"] <= s <= end}
+
+    run_and_stop(probe, stack, scenario)
+    assert got["result"].successful, got["result"].reason
+    assert got["accepted"]["goal"] == list(home), got["accepted"]
+    assert got["kind"] == {"trajectory.kind": "ramped_harmonic", "trajectory.kappa": desc.trajectory["kappa"]}
+    stamps = sorted(got["cstate"])
+    assert np.all(np.diff(stamps) == 1_000_000), "a sample is missing from controller_state"
+    chi_d = np.array([got["cstate"][s][4 * n:5 * n] for s in stamps])
+    steps = np.abs(np.diff(chi_d, axis=0)).max(axis=0)
+    path = make_trajectory(dict(desc.trajectory, duration=2.0), n)
+    # per sample, no coordinate moves faster than the move's limit or the experiment's peak
+    peak = np.abs(np.array([path.sample(k * 1e-3)[1] for k in range(2001)])).max(axis=0)
+    assert np.all(steps <= np.maximum(lim.velocity, peak) * 1e-3 * 1.001), (steps, peak)
+    s0 = got["started"]["path_start_ns"]
+    run = [(s, c) for s, c in zip(stamps, chi_d) if s >= s0]
+    assert len(run) == 2001, len(run)
+    np.testing.assert_allclose(np.array([c for _, c in run]),
+                               np.array([path.sample((s - s0) * 1e-9)[0] for s, _ in run]), rtol=0, atol=1e-12)
+    e = np.abs(np.array([got["cstate"][s][:n] for s in stamps])).max(axis=0)
+    print(f"Hexapod: back to its experiment's start in {got['accepted']['move_time']:.3f} s, then the experiment; "
+          f"largest reference step {steps}, largest tracking error {e}")
+    assert np.all(e < 1e-3), e

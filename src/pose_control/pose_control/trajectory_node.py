@@ -53,7 +53,12 @@ every change and to /diagnostics, with the age of each input.
 The trajectory comes from the robot description (thesis experiment by default) and
 ``trajectory.*`` parameters override it; it is checked against the robot's workspace,
 joint limits and singularity margin at start-up and the node refuses to start (exit
-code 2, a message naming the problem) if it leaves them.
+code 2, a message naming the problem) if it leaves them.  The ``trajectory.*`` are live
+(:meth:`TrajectoryNode.check_live_change`): the path they describe after a change is
+checked the same way, and must start at rest; then a goal to its start ("new path") is
+planned and validated as above, and the path runs from the sample at which that move
+ends.  A change is accepted when a goal would be, else refused with the reason (nothing
+changes); a goal during the move replaces it.
 """
 from __future__ import annotations
 
@@ -68,6 +73,7 @@ import time
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from geometry_msgs.msg import PoseStamped
 from std_msgs.msg import Float64MultiArray, String
@@ -94,15 +100,22 @@ ARRAY_KEYS = ("start", "center", "goal", "chi0", "A", "B", "C")
 
 
 KINDS = ("circle", "ramped_harmonic", "point_to_point")
-#: the trajectory node's own parameters (ros_plumbing.schema), after params.PIPELINE: one
-#: ``trajectory.<key>`` per key of SCALAR_KEYS and ARRAY_KEYS (generated; the robot
-#: description gives the defaults of kind and the scalars), all start-up only
+#: the parameters that describe the path: ``trajectory.kind`` and one ``trajectory.<key>``
+#: per key of SCALAR_KEYS and ARRAY_KEYS
+PATH_PARAMETERS = tuple(f"trajectory.{key}" for key in ("kind",) + SCALAR_KEYS + ARRAY_KEYS)
+#: the trajectory node's own parameters (ros_plumbing.schema), after params.PIPELINE: the
+#: path's (generated; the robot description gives the defaults of kind and the scalars),
+#: live (a change starts the path it describes: TrajectoryNode.check_live_change), then
+#: the start-up only ones
 OWN_PARAMETERS = (
     Param("trajectory.kind", "circle", "Trajectory kind (robot_models.trajectories.make_trajectory); default: "
-          "the robot description's.", choices=KINDS),
-    *(Param(f"trajectory.{key}", math.nan, f"Trajectory {key} (SI units). NaN: not used / from the description.",
-            allow_nan=True) for key in SCALAR_KEYS),
-    *(params.description_array(f"trajectory.{key}", f"Trajectory {key} (pose vector, SI units).")
+          "the robot description's. Settable while running: the robot moves to the start of the path the "
+          "trajectory.* parameters describe, then runs it (a new kind resets the other trajectory.* it does "
+          "not name to that kind's defaults).", choices=KINDS, live=True),
+    *(Param(f"trajectory.{key}", math.nan, f"Trajectory {key} (SI units). NaN: not used / from the description. "
+            "Settable while running (as trajectory.kind).", allow_nan=True, live=True) for key in SCALAR_KEYS),
+    *(params.description_array(f"trajectory.{key}", f"Trajectory {key} (pose vector, SI units). Settable while "
+                               "running (as trajectory.kind).", live=True)
       for key in ARRAY_KEYS),
     Param("max_start_error", 0.005, "Largest distance (m, or rad for angles) between the measured pose and the "
           "trajectory's start for the motion to begin.", lo=0.0, hi=1.0),
@@ -126,24 +139,17 @@ class TrajectoryNode(Node):
         _, reliable = params.declare_pipeline(self, default_robot, params.PIPELINE)
         self.model = m = self.desc.model
         self.scheduling = "normal"
-        spec = dict(self.desc.trajectory)
-        # the kind first: the description's scalars are the defaults only for its own kind
-        # (another kind starts from nothing: the circle's radius is not a point_to_point field)
-        kind = declare_parameters(self, OWN_PARAMETERS[:1], {"trajectory.kind": spec.get("kind", "circle")})[
-            "trajectory.kind"]
-        if kind != spec.get("kind"):
-            spec = {"kind": kind}
-        values = declare_parameters(self, OWN_PARAMETERS[1:], {
-            f"trajectory.{key}": float(spec.get(key, math.nan)) for key in SCALAR_KEYS})
-        for key in SCALAR_KEYS:
-            if not math.isnan(values[f"trajectory.{key}"]):
-                spec[key] = values[f"trajectory.{key}"]
-        for key in ARRAY_KEYS:
-            if values[f"trajectory.{key}"]:
-                spec[key] = values[f"trajectory.{key}"]
-        for key in list(spec):
+        described = self.desc.trajectory
+        for key in described:
             if key not in ("kind",) + SCALAR_KEYS + ARRAY_KEYS:
                 raise NodeConfigError(f"robot description trajectory.{key}: not a trajectory parameter")
+        # the kind first: the description's scalars are the defaults only for its own kind
+        # (another kind starts from nothing: the circle's radius is not a point_to_point field)
+        kind = declare_parameters(self, OWN_PARAMETERS[:1], {"trajectory.kind": described.get("kind", "circle")})[
+            "trajectory.kind"]
+        values = declare_parameters(self, OWN_PARAMETERS[1:], {p.name: p.value for p in self._kind_defaults(kind)
+                                                               if p.name[len("trajectory."):] in SCALAR_KEYS})
+        spec = trajectory_spec(dict(values, **{"trajectory.kind": kind}), described)
         self.max_start_error = values["max_start_error"]
         self.start_samples = values["start_samples"]
         self.resume_time = values["resume_time"]
@@ -162,6 +168,8 @@ class TrajectoryNode(Node):
         self.dt_ns = int(round(1e9 * values["dt"]))
         n = m.n
         self.path = self.traj                   # the path; self.traj: the motion in force (path or goal)
+        self.path_kind = kind
+        self.path_changes = 0                   # paths started by a change of trajectory.*
         lim = self.desc.motion_limits
         self.limits = None if lim is None else MotionLimits(lim.velocity, lim.acceleration, m.pose_names,
                                                             m.pose_units, self.dt_ns * 1e-9)
@@ -434,6 +442,69 @@ class TrajectoryNode(Node):
         if self.throttle(reason[:20]):
             self.get_logger().warning(reason)
 
+    # --------------------------------------------- the path's parameters, live
+    def _kind_defaults(self, kind: str) -> list[Parameter]:
+        """The path's parameters other than the kind at their start-up defaults for
+        ``kind``: the description's scalars if it is the description's kind, else NaN;
+        the arrays empty (the description's, for its kind)."""
+        described = self.desc.trajectory if kind == self.desc.trajectory.get("kind") else {}
+        return ([Parameter(f"trajectory.{k}", Parameter.Type.DOUBLE, float(described.get(k, math.nan)))
+                 for k in SCALAR_KEYS] +
+                [Parameter(f"trajectory.{k}", Parameter.Type.DOUBLE_ARRAY, []) for k in ARRAY_KEYS])
+
+    def complete_live_change(self, changes):
+        """rclpy's pre-set callback (ros_plumbing.parameters.refuse_live_changes): a new
+        trajectory.kind brings its defaults for every trajectory.* the change does not
+        give, as at start-up, so that the parameters show the path that runs."""
+        given = {p.name for p in changes}
+        kind = next((p.value for p in changes if p.name == "trajectory.kind"), None)
+        if kind is None or kind == self.get_parameter("trajectory.kind").value:
+            return changes
+        return list(changes) + [p for p in self._kind_defaults(kind) if p.name not in given]
+
+    def check_live_change(self, changes) -> str:
+        """rclpy's set callback (refuse_live_changes): the path the trajectory.* values
+        describe after the change, built and checked as at start-up; if it starts at rest,
+        a move from the reference in force to its start is planned and validated as a goal
+        (``new path``), and the path starts when the move is over.  '' once the move runs;
+        else the reason (logged, counted, on goal_status; nothing changes)."""
+        values = {name: self.get_parameter_or(name).value for name in PATH_PARAMETERS}
+        values.update({p.name: p.value for p in changes})
+        kind = values["trajectory.kind"]
+        goal = {"goal": None, "move_time": None}
+        why = self._not_now("new path")            # before the path's check, which takes a while
+        if why:
+            return self._refuse(goal, why)[1]
+        try:
+            path = make_trajectory(trajectory_spec(values, self.desc.trajectory), self.model.n)
+            report = path.validate(self.model)
+        except (ConfigError, TrajectoryError) as exc:
+            return self._refuse(goal, f"new path: trajectory: {exc}")[1]
+        chi0, v0, a0 = (np.array(x, dtype=float) for x in path.sample(0.0))
+        goal["goal"] = chi0.tolist()
+        if np.abs(v0).max() > 1e-9 or np.abs(a0).max() > 1e-9:
+            return self._refuse(goal, f"new path: the {kind} path does not start at rest (velocity "
+                                      f"{v0.tolist()}, acceleration {a0.tolist()}): it cannot be joined")[1]
+        goal.update(path=path, path_kind=kind, path_margin=report["min_margin"])
+        ok, why = self._accept("new path", goal, lambda start: plan_goal(start, chi0, self.limits))
+        return "" if ok else why
+
+    def _start_path(self, stamp: int):
+        """The move to a new path's start is over (at rest at its start): the path runs
+        from this sample."""
+        goal = self.goal
+        self.goal = None
+        self.path = self.traj = goal["path"]
+        self.path_kind = goal["path_kind"]
+        self.path_changes += 1
+        self.t_origin_ns = stamp
+        self.last_path_ns = 0
+        goal["path_start_ns"] = stamp
+        self._goal_event("reached", goal, f"the {self.path_kind} path of {self.path.duration:.3f} s starts at the "
+                                          f"sample stamped {stamp} ns (smallest singularity measure "
+                                          f"{goal['path_margin']:.3f})")
+        self._set_phase(RUNNING, f"the {self.path_kind} path, from the sample stamped {stamp} ns")
+
     # -------------------------------------------------------------------- goals
     def on_goal(self, msg: Float64MultiArray):
         n = self.model.n
@@ -480,18 +551,24 @@ class TrajectoryNode(Node):
         response.success, response.message = ok, why
         return response
 
-    def _accept(self, kind: str, goal: dict, plan) -> tuple[bool, str]:
-        """Plan (``plan(start)`` from the reference in force), validate and start a move."""
+    def _not_now(self, kind: str) -> str:
+        """Why a move (``kind``: goal, hold, new path) cannot start now, or ''."""
         if self.limits is None:
-            return self._refuse(goal, f"{kind}: the robot description has no motion_limits")
-        state = self._state().state
+            return f"{kind}: the robot description has no motion_limits"
         start_stamp = None if self.last_stamp is None else self.last_stamp + self.dt_ns
         engaged, why = (False, "") if start_stamp is None else self._engaged(self.last_stamp)
         if self.phase != RUNNING or not engaged or start_stamp not in self.sent:
-            return self._refuse(goal, f"{kind} refused while {state}"
-                                      f"{f' ({why})' if why else f': {self.reason}' if self.reason else ''}: "
-                                      "goals are accepted while the path runs or has finished, or a goal is "
-                                      "held, the loop closed")
+            return (f"{kind} refused while {self._state().state}"
+                    f"{f' ({why})' if why else f': {self.reason}' if self.reason else ''}: "
+                    "goals are accepted while the path runs or has finished, or a goal is held, the loop closed")
+        return ""
+
+    def _accept(self, kind: str, goal: dict, plan) -> tuple[bool, str]:
+        """Plan (``plan(start)`` from the reference in force), validate and start a move."""
+        why = self._not_now(kind)
+        if why:
+            return self._refuse(goal, why)
+        start_stamp = self.last_stamp + self.dt_ns
         start = self.sent[start_stamp]
         try:
             move = plan(start)
@@ -521,6 +598,8 @@ class TrajectoryNode(Node):
         return True, f"{'stopping at' if kind == 'hold' else 'moving to'} {end.tolist()} in {move.T:.3f} s"
 
     def _goal_reached(self, stamp: int, q, qd):
+        if "path" in self.goal:
+            return self._start_path(stamp)
         self.goal["reached_at"] = stamp
         st = self._measure(q, qd)
         err = ("" if st is None else
@@ -541,6 +620,8 @@ class TrajectoryNode(Node):
         doc = {"goal_id": goal.get("goal_id"), "status": status, "reason": reason,
                "goal": None if goal.get("goal") is None else [finite(v) for v in goal["goal"]],
                "move_time": finite(goal.get("move_time"))}
+        if "path_start_ns" in goal:       # a new path's start: the sample it starts at
+            doc["path_start_ns"] = goal["path_start_ns"]
         line = f"goal{'' if doc['goal_id'] is None else ' ' + str(doc['goal_id'])} {status}: {reason}"
         if status == "refused":       # rclpy: one severity per call site
             self.get_logger().warning(line)
@@ -561,11 +642,29 @@ class TrajectoryNode(Node):
                   "finished": st.state == "finished", "t0_ns": st.t0_ns, "pauses": st.pauses,
                   "stood_s": st.stood_s, "scheduling": self.scheduling,
                   **{f"goals_{k}": v for k, v in self.goal_counts.items()},
-                  "last_goal_refusal": self.last_goal_refusal}
+                  "last_goal_refusal": self.last_goal_refusal, "path_kind": self.path_kind,
+                  "path_changes": self.path_changes}
         values.update(ages)
         values.update(self.ages.summary())
         status = diag.status(self._diag_name(), self.model.name, level, msg, values)
         self.diag_pub.publish(diag.diagnostics_msg(self, [status]))
+
+
+def trajectory_spec(values: dict, described: dict) -> dict:
+    """The path the ``trajectory.*`` values (by parameter name) describe, at start-up and
+    live alike: the robot description's ``described`` for its own kind, else the kind
+    alone; then every scalar that is not NaN and every array that is not empty."""
+    kind = values["trajectory.kind"]
+    spec = dict(described) if kind == described.get("kind") else {"kind": kind}
+    for key in SCALAR_KEYS:
+        v = values.get(f"trajectory.{key}")
+        if v is not None and not math.isnan(v):
+            spec[key] = float(v)
+    for key in ARRAY_KEYS:
+        v = values.get(f"trajectory.{key}")
+        if v is not None and len(v):
+            spec[key] = [float(x) for x in v]
+    return spec
 
 
 def euler_zyx_of_quaternion(x: float, y: float, z: float, w: float) -> tuple[float, float, float]:

@@ -64,7 +64,7 @@ def ros():
     rclpy.try_shutdown()
 
 
-def _lockstep(controller, duration, between=None, ctrl_params=()):
+def _lockstep(controller, duration, between=None, ctrl_params=(), nodes_out=None):
     """The three nodes and a lockstep stand-in for the bridge in this process: the applied
     efforts (N, n) and the controller node.  ``between(k, node)`` runs in the bridge's
     thread after the command of sample k - 1 came back and before sample k is published
@@ -78,6 +78,10 @@ def _lockstep(controller, duration, between=None, ctrl_params=()):
     ctrl_node = nodes[-1]
     refuse_live_changes(ctrl_node, ctrl_node.LIVE_PARAMETERS, ctrl_node.check_live_change,
                         ctrl_node.complete_live_change)          # as node_main.run does
+    if nodes_out is not None:      # the trajectory node as node_main.run installs it, for ``between``
+        traj_node = nodes_out["trajectory"] = nodes[0]
+        refuse_live_changes(traj_node, (), traj_node.check_live_change, traj_node.complete_live_change,
+                            traj_node.PARAMETERS)
     bridge = LockstepBridge()
     ex = make_executor()
     for n in nodes + [bridge]:
@@ -299,6 +303,89 @@ def test_bad_parameters_name_the_parameter(ros):
         assert math.isnan(node.get_parameter("trajectory.radius").value)
     finally:
         node.destroy_node()
+
+
+@pytest.mark.parametrize("robot", ["fivebar", "hexapod"])
+def test_a_path_change_is_checked_as_a_whole_and_a_new_kind_brings_its_defaults(ros, robot):
+    """trajectory.* live (the node as node_main.run installs it): a new kind is completed
+    with its start-up defaults (the description's for its own kind, else NaN / empty); a
+    path without its fields, an unknown kind and any change before the path has started
+    are refused with the reason, counted, and no parameter changes."""
+    node = _with_overrides(lambda: TrajectoryNode(robot), [Parameter("robot", value=robot)])
+    refuse_live_changes(node, (), node.check_live_change, node.complete_live_change, node.PARAMETERS)
+    described = load_description(robot).trajectory
+    names = [f"trajectory.{k}" for k in ("kind", "radius", "duration", "move_time", "start", "goal")]
+    try:
+        before = [node.get_parameter_or(k).value for k in names]
+        pose = node.start_chi.tolist()
+        done = {p.name: p.value for p in node.complete_live_change(
+            [Parameter("trajectory.kind", value="point_to_point"), Parameter("trajectory.start", value=pose)])}
+        assert done["trajectory.start"] == pose and list(done["trajectory.goal"]) == []
+        assert all(math.isnan(done[f"trajectory.{k}"]) for k in ("radius", "omega", "kappa", "duration"))
+        # back to the description's kind: its scalars again
+        node_kind = described["kind"]
+        if node.get_parameter("trajectory.kind").value == node_kind:
+            same = node.complete_live_change([Parameter("trajectory.kind", value=node_kind)])
+            assert [(p.name, p.value) for p in same] == [("trajectory.kind", node_kind)]
+        results = {
+            "unknown": node.set_parameters_atomically([Parameter("trajectory.kind", value="foo")]),
+            "early": node.set_parameters_atomically([Parameter("trajectory.duration", value=5.0)]),
+            "early_kind": node.set_parameters_atomically([Parameter("trajectory.kind", value="point_to_point"),
+                                                          Parameter("trajectory.goal", value=pose)]),
+        }
+        assert not any(r.successful for r in results.values()), results
+        assert results["unknown"].reason.startswith("parameter trajectory.kind: 'foo' is not one of ")
+        for k in ("early", "early_kind"):
+            assert results[k].reason.startswith("new path refused while waiting: no joint_states yet"), results[k]
+        assert [node.get_parameter_or(k).value for k in names] == before
+        assert node.goal_counts["refused"] == 2 and node.goal_counts["accepted"] == 0    # foo: the schema refuses it
+        assert node.phase == "waiting" and node.path_changes == 0
+    finally:
+        node.destroy_node()
+
+
+def test_a_path_change_while_the_path_runs_is_checked_then_moves_to_the_new_path(ros):
+    """The five-bar's nodes in lockstep on the description's circle: while it runs, a
+    point-to-point without its fields and a circle that leaves the workspace are refused
+    with the reason (the parameters unchanged, the circle runs on); a complete one is
+    accepted, the move to its start is a "new path" goal, and the point-to-point path
+    runs from the sample at which the move ends (it finishes at its goal)."""
+    nodes, got = {}, {}
+    p2p = [Parameter("trajectory.kind", value="point_to_point"), Parameter("trajectory.start", value=[0.01, 0.13]),
+           Parameter("trajectory.goal", value=[0.02, 0.135]), Parameter("trajectory.move_time", value=0.3)]
+
+    def between(k, ctrl):
+        node = nodes["trajectory"]
+        if k == 200:
+            got["fields"] = node.set_parameters_atomically(p2p[:1] + p2p[2:3])
+            got["outside"] = node.set_parameters_atomically([Parameter("trajectory.radius", value=0.12),
+                                                             Parameter("trajectory.center", value=[0.12, 0.127])])
+            got["kind_after_refusals"] = node.get_parameter("trajectory.kind").value
+        elif k == 300:
+            got["phase_before"] = node._state().state
+            got["accepted"] = node.set_parameters_atomically(p2p)
+            got["goal"] = dict(node.goal)
+    taus, ctrl = _lockstep("computed_torque", 1.5, between, nodes_out=nodes)
+    node = nodes["trajectory"]
+    try:
+        assert not got["fields"].successful and got["fields"].reason == (
+            "new path: trajectory: trajectory (point_to_point): missing trajectory.start, trajectory.move_time; "
+            "point_to_point takes start, goal, move_time (optional: duration)"), got["fields"].reason
+        assert not got["outside"].successful and got["outside"].reason.startswith(
+            "new path: trajectory: t = "), got["outside"].reason
+        assert got["kind_after_refusals"] == "circle" and got["phase_before"] == "running"
+        assert got["accepted"].successful, got["accepted"].reason
+        assert got["goal"]["kind"] == "new path" and got["goal"]["goal"] == [0.01, 0.13], got["goal"]
+        move_ns = int(round(got["goal"]["move_time"] * 1e9))
+        assert node.path_kind == "point_to_point" and node.path_changes == 1 and node.goal is None
+        # the path started when the move was over: at the sample the move began (300) + its length
+        assert node.t_origin_ns == 300 * 1_000_000 + move_ns, (node.t_origin_ns, move_ns)
+        assert node.goal_counts == {"accepted": 1, "refused": 2, "reached": 1, "cancelled": 0}
+        assert node.get_parameter("trajectory.move_time").value == 0.3
+        assert math.isnan(node.get_parameter("trajectory.radius").value)
+        assert node.traj.sample(10.0)[0].tolist() == [0.02, 0.135] and np.all(np.isfinite(taus))
+    finally:
+        ctrl.destroy_node()          # _lockstep destroyed the others
 
 
 @pytest.mark.parametrize("mode, given, expected", [("realtime", None, 40), ("lockstep", None, 0),

@@ -14,7 +14,7 @@ A parameter is read at start-up only unless its node applies it live:
 every later change of another parameter, e.g. ``ros2 param set``, unsuccessful with
 :func:`start_up_only_reason`, so that no change "succeeds" without effect.  The
 parameters its schema marks live (or it names in ``LIVE_PARAMETERS``) stay settable,
-each judged by its schema validator, then as a whole by the
+each judged by its start-up check (choices, finiteness, validator), then as a whole by the
 node's ``check_live_change`` and completed by its ``complete_live_change`` (both
 optional: :func:`refuse_live_changes`); the controller's gains and law are
 (pose_control.controller_node).  Those that can never change in a running node (robot, mode,
@@ -128,8 +128,8 @@ def refuse_live_changes(node: Node, live=(), check=None, complete=None, schema: 
     start-up-only parameter, which is refused as it is.
 
     ``schema`` (the node's ``PARAMETERS``, ros_plumbing.schema): its live parameters are
-    live too, and a change of one is first judged by its validator, the code that judged
-    its value at start-up (``Param.validation``)."""
+    live too, and a change of one is first judged by the check that judged its value at
+    start-up (``Param.problem``: its choices, finiteness and validator)."""
     live = frozenset(live) | frozenset(live_names(schema))
     params = {p.name: p for p in schema}
 
@@ -138,7 +138,7 @@ def refuse_live_changes(node: Node, live=(), check=None, complete=None, schema: 
 
     def invalid(changes) -> str:
         return next((why for p in changes if p.name in params
-                     for why in (params[p.name].validation(params[p.name].normalized(p.value)),) if why), "")
+                     for why in (params[p.name].problem(params[p.name].normalized(p.value)),) if why), "")
 
     def check_all(changes) -> SetParametersResult:
         why = start_up_only(changes) or invalid(changes) or (check(changes) if check is not None else "")

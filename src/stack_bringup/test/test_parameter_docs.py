@@ -41,9 +41,9 @@ def test_every_node_declares_each_parameter_once(node):
 def test_the_live_and_read_only_sets_come_from_the_schemas():
     from hw_bridge.bridge_node import PARAMETERS as BRIDGE
     from pose_control.controller_node import GAIN_KEYS, ControllerNode
-    from pose_control.trajectory_node import PARAMETERS as TRAJECTORY
+    from pose_control.trajectory_node import PARAMETERS as TRAJECTORY, PATH_PARAMETERS
     from ros_plumbing.schema import live_names
     assert ControllerNode.LIVE_PARAMETERS == ("controller",) + tuple(f"gains.{k}" for k in GAIN_KEYS) + (
         "apply_effort_limit",)
     assert live_names(ControllerNode.PARAMETERS) == ControllerNode.LIVE_PARAMETERS
-    assert all(p.read_only for p in BRIDGE) and live_names(TRAJECTORY) == ()
+    assert all(p.read_only for p in BRIDGE) and live_names(TRAJECTORY) == PATH_PARAMETERS
