@@ -887,10 +887,14 @@ def test_pause_and_rejoin_ask_for_no_jump_with_any_law(tmp_path):
             k0 = ev[what]
             if k0 is None:
                 continue
-            worst = 0.0
+            worst, judged = 0.0, 0
             for s in range(k0, k0 + 20 * ms, ms):
+                first = what == "swap" and s == k0
+                if s not in cs or s not in pose or (not first and s - ms not in cs):
+                    continue        # a sample the probe missed (a reliable keep-last-1 writer, CI's load)
+                judged += 1
                 # the internal state the law started this step with (a new process: its initial one)
-                internal = None if (what == "swap" and s == k0) else cs[s - ms][5 * n:]
+                internal = None if first else cs[s - ms][5 * n:]
                 internal = internal if internal is not None and internal.size else None
                 p = pose[s]
                 expected = law_at(law, p, internal, p[:n], p[n:2 * n])
@@ -899,6 +903,7 @@ def test_pause_and_rejoin_ask_for_no_jump_with_any_law(tmp_path):
                     # had the path clock run on through the e-stop, as it did before
                     chi, chi_dot, _ = traj.sample(ev["paused_at"] + (s - ev["estop"]) * 1e-9)
                     jumps.append(float(np.abs(law_at(law, p, internal, chi, chi_dot)).max()))
+            assert judged >= 10, f"{law} {what}: only {judged} of the first 20 samples received"
             report.append((law, what, worst))
         if law in ("pid", "adaptive"):
             frozen = [cs[s][5 * n:] for s in sorted(cs) if ev["estop"] + 50 * ms <= s < ev["enable"]]
@@ -1118,6 +1123,8 @@ def test_goals_on_the_fivebar_are_refused_or_reached_and_hold_stops_a_moving_goa
         probe.wait(lambda: any(st.state == "paused" for _, st in probe.traj[t_mark:]), 10, "the goal paused")
         assert probe.call("enable")
         got["after_pause"] = probe.goal_event(mark, "reached", 60)
+        # goal_status says reached before trajectory_state says at_goal (both from one call)
+        probe.wait(lambda: any(st.state == "at_goal" for _, st in probe.traj[t_mark:]), 10, "at_goal after the pause")
         got["pause_states"] = [st.state for _, st in probe.traj[t_mark:]]
         _, got["at_goal_after_pause"] = settled_pose(probe)
 
