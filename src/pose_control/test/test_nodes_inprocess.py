@@ -332,9 +332,14 @@ def test_a_path_change_is_checked_as_a_whole_and_a_new_kind_brings_its_defaults(
             "early": node.set_parameters_atomically([Parameter("trajectory.duration", value=5.0)]),
             "early_kind": node.set_parameters_atomically([Parameter("trajectory.kind", value="point_to_point"),
                                                           Parameter("trajectory.goal", value=pose)]),
+            # not finite: the schema's start-up check, before anything else
+            "nan": node.set_parameters_atomically([Parameter("trajectory.start", value=[math.nan] * len(pose))]),
+            "inf": node.set_parameters_atomically([Parameter("trajectory.duration", value=math.inf)]),
         }
         assert not any(r.successful for r in results.values()), results
         assert results["unknown"].reason.startswith("parameter trajectory.kind: 'foo' is not one of ")
+        assert results["nan"].reason.startswith("parameter trajectory.start: must be finite numbers, got [nan"), results
+        assert results["inf"].reason == "parameter trajectory.duration: must be finite, got inf", results["inf"]
         for k in ("early", "early_kind"):
             assert results[k].reason.startswith("new path refused while waiting: no joint_states yet"), results[k]
         assert [node.get_parameter_or(k).value for k in names] == before
@@ -360,6 +365,7 @@ def test_a_path_change_while_the_path_runs_is_checked_then_moves_to_the_new_path
             got["fields"] = node.set_parameters_atomically(p2p[:1] + p2p[2:3])
             got["outside"] = node.set_parameters_atomically([Parameter("trajectory.radius", value=0.12),
                                                              Parameter("trajectory.center", value=[0.12, 0.127])])
+            got["length"] = node.set_parameters_atomically([Parameter("trajectory.start", value=[0.0, 0.127, 0.1])])
             got["kind_after_refusals"] = node.get_parameter("trajectory.kind").value
         elif k == 300:
             got["phase_before"] = node._state().state
@@ -373,6 +379,8 @@ def test_a_path_change_while_the_path_runs_is_checked_then_moves_to_the_new_path
             "point_to_point takes start, goal, move_time (optional: duration)"), got["fields"].reason
         assert not got["outside"].successful and got["outside"].reason.startswith(
             "new path: trajectory: t = "), got["outside"].reason
+        assert not got["length"].successful and got["length"].reason == (
+            "new path: trajectory: trajectory.start/center: need two vectors of the same length >= 2")
         assert got["kind_after_refusals"] == "circle" and got["phase_before"] == "running"
         assert got["accepted"].successful, got["accepted"].reason
         assert got["goal"]["kind"] == "new path" and got["goal"]["goal"] == [0.01, 0.13], got["goal"]
@@ -380,7 +388,7 @@ def test_a_path_change_while_the_path_runs_is_checked_then_moves_to_the_new_path
         assert node.path_kind == "point_to_point" and node.path_changes == 1 and node.goal is None
         # the path started when the move was over: at the sample the move began (300) + its length
         assert node.t_origin_ns == 300 * 1_000_000 + move_ns, (node.t_origin_ns, move_ns)
-        assert node.goal_counts == {"accepted": 1, "refused": 2, "reached": 1, "cancelled": 0}
+        assert node.goal_counts == {"accepted": 1, "refused": 3, "reached": 1, "cancelled": 0}
         assert node.get_parameter("trajectory.move_time").value == 0.3
         assert math.isnan(node.get_parameter("trajectory.radius").value)
         assert node.traj.sample(10.0)[0].tolist() == [0.02, 0.135] and np.all(np.isfinite(taus))
