@@ -13,8 +13,11 @@ for ``--minutes`` on the robot's trajectory (repeated for as long as the run las
 * ``verdict``: ``kept`` (the bringup's checks passed: no fault, a fresh command applied in
   >= 99 % of the periods, the record complete), ``stopped safely`` (the bridge faulted or
   was e-stopped and zeroed the output - why), ``plant failure`` (the emulated robot left
-  the configurations its model can continue from: control was lost) or ``not kept`` (the
-  bringup's reason), on stderr in one plain sentence too;
+  the configurations its model can continue from: control was lost), ``held`` (the bringup's
+  checks failed - the loop opened and the trajectory paused and rejoined, fewer fresh
+  commands than 99 %, or the record incomplete - but by the bridge's counters no fault,
+  e-stop, protection trip or DAQ watchdog trip: the robot was held, the run was not the
+  experiment) or ``not kept`` (the bringup's reason), on stderr in one plain sentence too;
 * the samples missing from the record and their runs (how many, how long: a pause costs
   one long run, a process that cannot keep up many short ones);
 * the bridge's counters and ``bridge_state`` at the end, missed deadlines, timeouts,
@@ -47,7 +50,8 @@ from stack_bringup.bringup import NODES, run_stack
 PAGE_KB = os.sysconf("SC_PAGE_SIZE") // 1024
 BRIDGE_KEYS = ("samples", "commands_received", "commands_applied", "commands_rejected", "rejected_stale",
                "commands_ignored_state", "missed_deadlines", "skipped_samples", "timeouts", "resumes",
-               "feedback_missing", "faults", "device_watchdog_trips", "loop_period_p99_us", "loop_period_max_us",
+               "feedback_missing", "faults", "device_watchdog_trips", "protection_trips", "interlock_faults",
+               "loop_period_p99_us", "loop_period_max_us",
                "command_age_p50_us", "command_age_p99_us", "stalls_over_20ms", "stall_histogram_ms",
                "stall_1", "stall_2", "stall_3", "stall_4", "stall_5", "gc_collections", "gc_max_ms",
                "jit_compilations_after_start", "scheduling", "executor_scheduling")
@@ -136,6 +140,15 @@ def verdict(doc: dict) -> tuple[str, str]:
         return "plant failure", doc["error"]
     if state.get("state") in ("fault", "estop"):
         return "stopped safely", f"the bridge zeroed the output: {state['state']}: {state['reason']}"
+    bridge = doc["ros"]["diagnostics"].get("hw_bridge", {})
+    untouched = all(bridge.get(k, "0") == "0" for k in ("faults", "device_watchdog_trips", "protection_trips",
+                                                         "interlock_faults"))
+    dead = {k: v for k, v in doc["ros"].get("exit_codes", {}).items() if v != 0}
+    if untouched and not dead and state.get("state") in ("enabled", "timeout") and bridge:
+        # by the bridge's own counters nothing took the robot from the loop but its timeouts
+        # (each: zero output, the trajectory paused and rejoined): the run was not the
+        # experiment (the bringup says why), the robot was held throughout
+        return "held", doc["error"]
     return "not kept", doc["error"]
 
 
@@ -188,6 +201,7 @@ def main(argv=None) -> int:
         "applied_percent": doc["control"].get("applied_percent"),
         "missing_samples": doc["control"].get("missing_samples"),
         "missing_runs": doc["control"].get("missing_runs"),
+        "recorder_behind_max_s": doc["control"].get("recorder_behind_max_s"),
         "bridge": {k: bridge[k] for k in BRIDGE_KEYS if k in bridge},
         "rms_error_mm": m["rms_error_mm"], "max_error_mm": m["max_error_mm"],
         "rss": sampler.summary(doc["ros"]["wall_time_s"]), "processes": doc["ros"]["processes"],

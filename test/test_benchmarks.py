@@ -49,7 +49,12 @@ def test_benchmark_runs_and_prints_json(case, tmp_path):
     if case == "soak":
         # the exit code and the verdict agree, and the verdict agrees with the bringup's report
         assert (proc.returncode == 0) == (doc["verdict"] == "kept") == doc["bringup"]["ok"], doc["why"]
-        assert doc["verdict"] in ("kept", "stopped safely", "plant failure", "not kept") and doc["why"]
+        assert doc["verdict"] in ("kept", "held", "stopped safely", "plant failure", "not kept") and doc["why"]
+        if doc["verdict"] == "held":
+            # held: the bringup failed the run, the bridge's counters show no fault of any kind
+            b = doc["bridge"]
+            assert not doc["bringup"]["ok"] and b and all(b.get(k, "0") == "0" for k in (
+                "faults", "device_watchdog_trips")), doc
         assert f"robot {doc['verdict'].upper()}" in proc.stderr
         assert {"bridge", "controller", "forward_kinematics", "trajectory", "recorder"} <= set(doc["rss"])
         assert all(r["samples"] >= 1 and r["max_mb"] > 0 for r in doc["rss"].values())

@@ -106,6 +106,9 @@ PARAMETERS = params.PIPELINE + (
     params.INPUT_TIMEOUT)
 
 
+#: controller_state's history for a reliable reader that falls behind (samples: 3 s at 1 kHz)
+STATE_HISTORY = 3000
+
 class ControllerNode(Node):
     PARAMETERS = PARAMETERS
     #: applied while running (the others: ros_plumbing.parameters.start_up_only_reason)
@@ -148,8 +151,10 @@ class ControllerNode(Node):
         self.throttle = diag.Throttle()
         qos = stream_qos(reliable)
         self.cmd_pub = self.create_publisher(Float64MultiArray, "effort_command", qos)
-        # monitoring stream, off the control path: reliable and queued so recorders miss nothing
-        self.state_pub = self.create_publisher(Float64MultiArray, "controller_state", 200)
+        # monitoring stream, off the control path: reliable and queued so recorders miss nothing,
+        # a reader that falls up to STATE_HISTORY samples behind included (the bringup on a busy
+        # host fell seconds behind: docs/PERFORMANCE.md, "The bringup's own process")
+        self.state_pub = self.create_publisher(Float64MultiArray, "controller_state", STATE_HISTORY)
         # raw subscriptions: the bytes are read in place (ros_plumbing.cdr)
         self.create_subscription(Float64MultiArray, "pose", self.on_pose, qos, raw=True)
         self.create_subscription(Float64MultiArray, "desired", self.on_desired, stream_qos(reliable, depth=4),

@@ -97,6 +97,8 @@ STALL_LIMIT_S = 10.0
 #: seconds without a bridge_state (sent every 20 ms) that end the run: the bridge, or the
 #: link to it (``--backend remote``), is lost
 BRIDGE_STATE_LIMIT_S = 3.0
+#: ... extended by how far behind the stack this process takes the messages, up to this
+MAX_BEHIND_S = 20.0
 #: seconds in the bridge's ``timeout`` state (no command applied) that end the run
 TIMEOUT_LIMIT_S = 2.0
 #: the default --timeout is this + 1.5 x the duration (8 x in lockstep): the four nodes'
@@ -332,7 +334,8 @@ def run_stack(robot: str, controller: str, mode: str, duration: float, out: str,
 
     # the bringup's own arguments (--param NODE:NAME:=VALUE ...) are not for rcl
     rclpy.init(args=["stack_bringup"])
-    recorder = Recorder(desc.model, duration, reliable=(mode == "lockstep"), namespace=f"/{robot}")
+    recorder = Recorder(desc.model, duration, reliable=(mode == "lockstep"), namespace=f"/{robot}",
+                        subscribe_state=not record)
     recorder.remote_bridge = remote
     executor = make_executor()
     executor.add_node(recorder)
@@ -344,6 +347,10 @@ def run_stack(robot: str, controller: str, mode: str, duration: float, out: str,
             "robot": robot, "controller": controller, "mode": mode, "backend": backend, "duration": duration,
             "source": "stack_bringup.bringup (ROS 2 stack)"}), mode=mode, namespace=f"/{robot}",
             flush_period=1.0, node_name="record")
+        # the recorder takes controller_state from the recording's subscription (reliable,
+        # queued): on a 2-core host this process is short of CPU (docs/PERFORMANCE.md, "The
+        # bringup's own process"), and a second take of every sample cost it more
+        bag.listeners.setdefault("controller_state", []).append(lambda data, _log, _pub: recorder.on_state(data))
         executor.add_node(bag)
     timeout = timeout if timeout is not None else START_UP_ALLOWANCE_S + duration * (8.0 if mode == "lockstep" else 1.5)
     outcome = Outcome()
@@ -414,8 +421,12 @@ def run_stack(robot: str, controller: str, mode: str, duration: float, out: str,
             if remote and s is None and now - t0 > REMOTE_BRIDGE_WAIT_S:
                 outcome.fail(_no_remote_bridge(recorder.get_namespace()))
                 break
-            if s is not None and now - recorder.state_arrival > BRIDGE_STATE_LIMIT_S:
-                # the bridge publishes its state 50 times a second: it, or the link to it, is lost
+            # the bridge publishes its state 10 to 50 times a second: silence means that it, or
+            # the link to it, is lost - unless this process is behind (it takes the stack's
+            # messages in order, controller_state arriving seconds late): then the silence is
+            # its own, the bridge_state in its queue too
+            behind = min(recorder.behind_s(now), MAX_BEHIND_S) if mode == "realtime" else 0.0
+            if s is not None and now - recorder.state_arrival > BRIDGE_STATE_LIMIT_S + behind:
                 outcome.fail(f"no bridge_state from the bridge for {now - recorder.state_arrival:.1f} s (the last: "
                              f"{s.state}: {s.reason}): the bridge or the network link to it is lost")
                 break
@@ -547,6 +558,8 @@ def _report(robot, controller, mode, backend, desc, out, stack, recorder, outcom
                "experiment_samples": recorder.N, "missing_samples": missing,
                "missing_percent": round(100.0 * missing / recorder.N, 3), "missing_runs": gaps,
                "record_source": source,
+               # realtime: how far behind the stack this process took controller_state, at most
+               "recorder_behind_max_s": round(recorder.lag_max_ns * 1e-9, 3) if mode == "realtime" else None,
                "before_enable": recorder.before_enable,
                **(applied or {"samples": 0, "commands_applied": 0, "applied_percent": None}),
                "bridge": {k: bridge[k] for k in BRIDGE_FIGURES if k in bridge}}
@@ -562,7 +575,10 @@ def _report(robot, controller, mode, backend, desc, out, stack, recorder, outcom
                             f"samples skipped")
         if control["missing_percent"] > max_missing_percent:
             problems.append(f"{missing} of {recorder.N} samples ({control['missing_percent']:.2f} %) missing from "
-                            f"the record (tolerance {max_missing_percent:g} %)")
+                            f"the record (tolerance {max_missing_percent:g} %)" + (
+                                f"; this process fell up to {control['recorder_behind_max_s']:.1f} s behind the "
+                                f"stack (short of CPU: the record's loss, not necessarily the robot's)"
+                                if (control["recorder_behind_max_s"] or 0) > 1.0 else ""))
         if any(bridge.get(k, "0") != "0" for k in ("protection_trips", "interlock_faults")):
             # the robot was not under the controller's control for part of the run
             problems.append(f"the bridge took the robot from the controller: {bridge.get('_message', '')}")

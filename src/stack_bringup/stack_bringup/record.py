@@ -63,7 +63,7 @@ KNOWN = {
     "markers": ("visualization_msgs/msg/MarkerArray", "reliable"),
 }
 #: how far the subscriptions' queues absorb a slow moment of this process (messages)
-QUEUE_DEPTH = 2000
+QUEUE_DEPTH = 3000
 
 
 def _topics_problem(topics) -> str:

@@ -38,7 +38,8 @@ from .report import record_of
 
 
 class Recorder(Node):
-    def __init__(self, model, duration: float, reliable: bool, dt: float = 1e-3, namespace: str = ""):
+    def __init__(self, model, duration: float, reliable: bool, dt: float = 1e-3, namespace: str = "",
+                 subscribe_state: bool = True):
         super().__init__("recorder", namespace=namespace)
         self.model = model
         self.dt_ns = int(round(dt * 1e9))
@@ -71,9 +72,19 @@ class Recorder(Node):
         self.bridge_pid: int | None = None
         self.remote_bridge = False           # bringup --backend remote: the bridge of this namespace is the run's
         self.foreign: set[str] = set()
-        self.create_subscription(Float64MultiArray, "controller_state", self.on_state,
-                                 QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000,
-                                            reliability=ReliabilityPolicy.RELIABLE), raw=True)
+        # how far behind the stack this process takes controller_state (realtime: the stamp is
+        # the sample's time on the system clock): the arrival minus the stamp, less the
+        # smallest such offset seen (the path's own latency)
+        self.lag_floor_ns: int | None = None
+        self.lag_ns = 0
+        self.lag_max_ns = 0
+        self.state_msg_arrival = 0.0         # monotonic time of the last controller_state taken
+        if subscribe_state:
+            # else the caller hands it each controller_state (the bringup: from its recording's
+            # subscription, one take of each sample in this process instead of two)
+            self.create_subscription(Float64MultiArray, "controller_state", self.on_state,
+                                     QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000,
+                                                reliability=ReliabilityPolicy.RELIABLE), raw=True)
         self.create_subscription(DiagnosticArray, "/diagnostics", self.on_diagnostics, 100)
         self.create_subscription(DiagnosticStatus, bridge_state.TOPIC, self.on_bridge_state, bridge_state.qos())
         self.trajectory: trajectory_state.TrajectoryState | None = None
@@ -90,6 +101,12 @@ class Recorder(Node):
         else:
             data = parsed[1]
         stamp = int(data[0]) * 1_000_000_000 + int(data[1])
+        offset = time.time_ns() - stamp
+        if self.lag_floor_ns is None or offset < self.lag_floor_ns:
+            self.lag_floor_ns = offset
+        self.lag_ns = offset - self.lag_floor_ns
+        self.lag_max_ns = max(self.lag_max_ns, self.lag_ns)
+        self.state_msg_arrival = time.monotonic()
         if self.t0 is None:
             self._pending.append((stamp, np.array(data)))
             return
@@ -133,6 +150,12 @@ class Recorder(Node):
             # would keep alive (~5 MB per minute of run, the whole message for 10 numbers)
             self.internal.append(np.array(data[STAMP_WORDS + 5 * n:]))
         self.received += 1
+
+    def behind_s(self, now: float) -> float:
+        """How far behind the stack this process was at its latest controller_state, if that
+        arrived within the last second (it is taking messages, late), else 0.  Realtime
+        only: a lockstep stamp is the simulation's time."""
+        return self.lag_ns * 1e-9 if now - self.state_msg_arrival < 1.0 else 0.0
 
     @property
     def last_sample(self) -> int:

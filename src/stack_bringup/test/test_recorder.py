@@ -68,3 +68,42 @@ def test_the_recorder_keeps_the_internal_state_not_the_messages_it_came_in():
     finally:
         if owned:
             rclpy.shutdown()
+
+
+def test_the_recorder_knows_how_far_behind_the_stack_it_takes_the_samples():
+    """The bringup extends its bridge_state silence limit by this (realtime): a process that
+    takes the stack's messages seconds late has the bridge_state late in its queue too."""
+    import time
+
+    import rclpy
+    from rclpy.serialization import serialize_message
+    from std_msgs.msg import Float64MultiArray
+
+    from robot_models.description import load_description
+    from stack_bringup.recorder import Recorder
+
+    def sample(stamp_ns):
+        return serialize_message(Float64MultiArray(data=[float(stamp_ns // 10**9), float(stamp_ns % 10**9)]
+                                                   + [0.5] * 10))
+
+    owned = not rclpy.ok()
+    if owned:
+        rclpy.init()
+    try:
+        rec = Recorder(load_description("fivebar").model, duration=10.0, reliable=False)
+        try:
+            now = time.time_ns()
+            rec.on_state(sample(now - 2_000_000))          # on time: 2 ms after its sample
+            assert rec.behind_s(time.monotonic()) < 0.5
+            rec.on_state(sample(now - 4_000_000_000))      # taken 4 s after its sample
+            behind = rec.behind_s(time.monotonic())
+            assert 3.9 < behind < 4.5 and 3.9 < rec.lag_max_ns * 1e-9 < 4.5
+            # no sample taken for over a second: the process is not behind, it receives nothing
+            assert rec.behind_s(time.monotonic() + 1.5) == 0.0
+            rec.on_state(sample(time.time_ns() - 1_000_000))  # caught up
+            assert rec.behind_s(time.monotonic()) < 0.5 and rec.lag_max_ns * 1e-9 > 3.9
+        finally:
+            rec.destroy_node()
+    finally:
+        if owned:
+            rclpy.shutdown()
