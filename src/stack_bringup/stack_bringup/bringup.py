@@ -22,7 +22,9 @@ The run **fails** (exit code 1, ``"ok": false``, the reason in ``error``) when
   command applied) for ``TIMEOUT_LIMIT_S``: the bringup stops the stack at once
   (within ~1-2 s) and writes the report with what it has;
 * no new sample is recorded for ``STALL_LIMIT_S`` once the experiment started, or no
-  ``bridge_state`` arrives for ``BRIDGE_STATE_LIMIT_S`` (the bridge or the link to it lost);
+  ``bridge_state`` arrives for ``BRIDGE_STATE_LIMIT_S`` (the bridge or the link to it lost;
+  in realtime the limit grows by how late this process takes ``controller_state``, up to
+  ``MAX_BEHIND_S``: the state is late in the same queue);
 * another stack's emulated bridge publishes in the same ROS domain (its figures would
   mix with this run's);
 * the bridge applied a fresh command in fewer than ``--min-applied-percent`` (99) of
@@ -427,8 +429,13 @@ def run_stack(robot: str, controller: str, mode: str, duration: float, out: str,
             # its own, the bridge_state in its queue too
             behind = min(recorder.behind_s(now), MAX_BEHIND_S) if mode == "realtime" else 0.0
             if s is not None and now - recorder.state_arrival > BRIDGE_STATE_LIMIT_S + behind:
-                outcome.fail(f"no bridge_state from the bridge for {now - recorder.state_arrival:.1f} s (the last: "
-                             f"{s.state}: {s.reason}): the bridge or the network link to it is lost")
+                if behind >= MAX_BEHIND_S:
+                    outcome.fail(f"no bridge_state for {now - recorder.state_arrival:.1f} s while this process takes "
+                                 f"the stack's messages {recorder.behind_s(now):.0f} s late: it is too short of CPU "
+                                 f"to judge the run (the last bridge_state: {s.state}: {s.reason})")
+                else:
+                    outcome.fail(f"no bridge_state from the bridge for {now - recorder.state_arrival:.1f} s (the "
+                                 f"last: {s.state}: {s.reason}): the bridge or the network link to it is lost")
                 break
             if s is not None and s.state in ("fault", "estop"):
                 outcome.fail(f"bridge {s.state}: {s.reason}")
