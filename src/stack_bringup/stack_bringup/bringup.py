@@ -101,6 +101,8 @@ STALL_LIMIT_S = 10.0
 BRIDGE_STATE_LIMIT_S = 3.0
 #: ... extended by how far behind the stack this process takes the messages, up to this
 MAX_BEHIND_S = 20.0
+#: a gap of the bringup's own 10 Hz check longer than this: the process itself did not run
+SELF_STALL_S = 0.5
 #: seconds in the bridge's ``timeout`` state (no command applied) that end the run
 TIMEOUT_LIMIT_S = 2.0
 #: the default --timeout is this + 1.5 x the duration (8 x in lockstep): the four nodes'
@@ -403,10 +405,16 @@ def run_stack(robot: str, controller: str, mode: str, duration: float, out: str,
         """Ends the run (in a worker thread: the executor must spin in the main thread)."""
         marked = noticed = enabled = False
         ready_since = None
+        tick = time.monotonic()
         while not finished.done():
             if recorder.done.wait(0.1):
                 break
             now = time.monotonic()
+            if now - tick > SELF_STALL_S:
+                # this process did not run (stopped, or starved of CPU): counted for the report
+                notes["own_stalls"] = notes.get("own_stalls", 0) + 1
+                notes["own_stall_max_s"] = round(max(notes.get("own_stall_max_s", 0.0), now - tick), 3)
+            tick = now
             if not marked and recorder.received:
                 stack.mark_window()            # the stack runs: the first sample is recorded
                 marked = True
@@ -567,6 +575,8 @@ def _report(robot, controller, mode, backend, desc, out, stack, recorder, outcom
                "record_source": source,
                # realtime: how far behind the stack this process took controller_state, at most
                "recorder_behind_max_s": round(recorder.lag_max_ns * 1e-9, 3) if mode == "realtime" else None,
+               # times this process itself did not run for over SELF_STALL_S, and the longest
+               "own_stalls": notes.get("own_stalls", 0), "own_stall_max_s": notes.get("own_stall_max_s", 0.0),
                "before_enable": recorder.before_enable,
                **(applied or {"samples": 0, "commands_applied": 0, "applied_percent": None}),
                "bridge": {k: bridge[k] for k in BRIDGE_FIGURES if k in bridge}}
