@@ -51,6 +51,7 @@ class Recorder(Node):
         self.first_arrival = self.last_arrival = 0.0
         self.received = 0
         self.duplicates = 0
+        self.malformed = 0                   # controller_state without a finite stamp
         self.before_enable = 0               # controller_state stamped before the bridge accepted commands
         self._pending: collections.deque = collections.deque(maxlen=20000)   # until the first enable is known
         self.accept_from_ns: int | None = None
@@ -100,6 +101,10 @@ class Recorder(Node):
             data = np.asarray(deserialize_message(raw, Float64MultiArray).data, dtype=float)
         else:
             data = parsed[1]
+        if len(data) < 2 or not (np.isfinite(data[0]) and np.isfinite(data[1])):
+            # no stamp to place it by (a foreign or broken publisher): counted, not recorded
+            self.malformed += 1
+            return
         stamp = int(data[0]) * 1_000_000_000 + int(data[1])
         offset = time.time_ns() - stamp
         if self.lag_floor_ns is None or offset < self.lag_floor_ns:

@@ -102,6 +102,11 @@ def test_the_recorder_knows_how_far_behind_the_stack_it_takes_the_samples():
             assert rec.behind_s(time.monotonic() + 1.5) == 0.0
             rec.on_state(sample(time.time_ns() - 1_000_000))  # caught up
             assert rec.behind_s(time.monotonic()) < 0.5 and rec.lag_max_ns * 1e-9 > 3.9
+            # no stamp to place it by: counted, and neither the record nor the lag changes
+            lag = rec.lag_ns
+            for bad in ([float("nan"), 0.0] + [0.5] * 10, [1.0], []):
+                rec.on_state(serialize_message(Float64MultiArray(data=bad)))
+            assert rec.malformed == 3 and rec.lag_ns == lag
         finally:
             rec.destroy_node()
     finally:
