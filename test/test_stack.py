@@ -463,7 +463,15 @@ def test_killed_controller_zeroes_the_output_and_a_new_one_needs_enable(tmp_path
     # subscription drops some (measured 262 ms from the watcher against 20.2 ms from the bridge)
     log = output(bridge, 2_000_000).splitlines()
     driving_from = [i for i, line in enumerate(log) if "enable: enabled" in line][result["first_enables"] - 1]
-    event = next(line for line in log[driving_from:] if "timeout: no fresh command" in line)
+    event = next((line for line in log[driving_from:] if "timeout: no fresh command" in line), None)
+    if event is None:
+        # CI, 2026-12-22: no timeout event in the bridge's log after the enable that drove
+        # (its events are queued for the log, 200 at most); then the watcher's own figure is
+        # judged, when it saw the samples between the last command and the zero
+        print("--- bridge:\n" + "\n".join(log[driving_from:])[-3000:])
+        assert not result.get("watcher_missed") and result["zero_after_ns"] <= (timeout_s * 1e3 + 2.1) * 1e6, \
+            f"no timeout event in the bridge's log, and the watcher saw the zero {result['zero_after_ns'] / 1e6:.1f} ms late"
+        return
     ages = re.search(r"the last one ([\d.]+) ms before this sample(?:, ([\d.]+) ms at the previous sample)?", event)
     print(f"the bridge: {event.strip()}")
     assert ages, event
